@@ -1,0 +1,157 @@
+"""Error maps: local maximum errors on a regular grid over the workspace at one orientation."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import MethodUsed, PoseErrors, Status, local_max_errors
+from .design import RobotDesign
+from .workspace import grid_points
+
+#: Status value of grid nodes outside the workspace (never analysed).
+OUTSIDE = 255
+
+#: Poses analysed per call of the core, so memory stays bounded for large maps.
+CHUNK_POSES = 20_000
+
+
+@dataclass
+class ErrorMap:
+    """Grids of shape (H, W): row r is y = ys[r], column c is x = xs[c]. SI units.
+
+    ``max_position_error`` [m] and ``max_orientation_error`` [rad] are NaN where the node is
+    outside the workspace or its status is not OK; ``status`` is a :class:`Status` value or
+    :data:`OUTSIDE`.
+    """
+
+    robot: str
+    phi: float
+    method: str
+    edge_points: int
+    xs: np.ndarray
+    ys: np.ndarray
+    max_position_error: np.ndarray
+    max_orientation_error: np.ndarray
+    status: np.ndarray
+    position_method: np.ndarray
+    orientation_method: np.ndarray
+    seconds: float
+
+    @property
+    def resolution(self) -> float:
+        return float(self.xs[1] - self.xs[0]) if len(self.xs) > 1 else float("nan")
+
+    def summary(self) -> dict:
+        """Counts by status and min/max/mean of both errors over OK nodes (SI units)."""
+        inside = self.status != OUTSIDE
+        ok = self.status == Status.OK
+        summary = {
+            "robot": self.robot,
+            "phi": self.phi,
+            "method": self.method,
+            "edge_points": self.edge_points,
+            "resolution": self.resolution,
+            "width": int(len(self.xs)),
+            "height": int(len(self.ys)),
+            "n_poses": int(inside.sum()),
+            "counts": {
+                status.name.lower(): int((self.status == status).sum()) for status in Status
+            },
+            "seconds": self.seconds,
+        }
+        for name, grid in (
+            ("position_error", self.max_position_error),
+            ("orientation_error", self.max_orientation_error),
+        ):
+            values = grid[ok]
+            summary[name] = {
+                "min": float(values.min()) if values.size else None,
+                "max": float(values.max()) if values.size else None,
+                "mean": float(values.mean()) if values.size else None,
+            }
+        summary["edges_used"] = {
+            "position": int((self.position_method == MethodUsed.EDGES).sum()),
+            "orientation": int((self.orientation_method == MethodUsed.EDGES).sum()),
+        }
+        return summary
+
+    def save(self, path: Path) -> None:
+        """Write the grids to a compressed ``.npz`` file."""
+        np.savez_compressed(
+            path,
+            robot=self.robot,
+            phi=self.phi,
+            method=self.method,
+            edge_points=self.edge_points,
+            xs=self.xs,
+            ys=self.ys,
+            max_position_error=self.max_position_error,
+            max_orientation_error=self.max_orientation_error,
+            status=self.status,
+            position_method=self.position_method,
+            orientation_method=self.orientation_method,
+            seconds=self.seconds,
+        )
+
+
+def compute_error_map(
+    design: RobotDesign,
+    phi: float,
+    step: float,
+    method: str | None = None,
+    edge_points: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ErrorMap:
+    """Local maximum errors at every grid node strictly inside the workspace.
+
+    Args:
+        phi: platform orientation [rad]; step: grid spacing [m] (> 0).
+        progress: called as ``progress(done, total)`` after each chunk of poses.
+    """
+    if not (np.isfinite(step) and step > 0.0):
+        raise ValueError(f"step must be a positive number of metres (got {step})")
+    if not np.isfinite(phi):
+        raise ValueError(f"phi must be finite (got {phi})")
+    started = time.perf_counter()
+    xs, ys, inside = grid_points(design.workspace, step)
+    shape = inside.shape
+    rows, cols = np.nonzero(inside)
+    poses = np.stack([xs[cols], ys[rows], np.full(rows.size, phi)], axis=1)
+
+    position = np.full(shape, np.nan)
+    orientation = np.full(shape, np.nan)
+    status = np.full(shape, OUTSIDE, dtype=np.uint8)
+    position_method = np.zeros(shape, dtype=np.uint8)
+    orientation_method = np.zeros(shape, dtype=np.uint8)
+    method_used = method or design.analysis.method
+    edge_points_used = edge_points or design.analysis.edge_points
+    for start in range(0, len(poses), CHUNK_POSES):
+        chunk = slice(start, start + CHUNK_POSES)
+        result: PoseErrors = local_max_errors(design, poses[chunk], method_used, edge_points_used)
+        where = (rows[chunk], cols[chunk])
+        position[where] = result.max_position_error
+        orientation[where] = result.max_orientation_error
+        status[where] = result.status
+        position_method[where] = result.position_method
+        orientation_method[where] = result.orientation_method
+        if progress is not None:
+            progress(min(start + CHUNK_POSES, len(poses)), len(poses))
+    return ErrorMap(
+        robot=design.name,
+        phi=float(phi),
+        method=method_used,
+        edge_points=edge_points_used,
+        xs=xs,
+        ys=ys,
+        max_position_error=position,
+        max_orientation_error=orientation,
+        status=status,
+        position_method=position_method,
+        orientation_method=orientation_method,
+        seconds=time.perf_counter() - started,
+    )

@@ -1,0 +1,257 @@
+"""Inverse and direct kinematics, constraint Jacobians and singularity measures.
+
+Notation (Briot & Bonev): a pose is X = (x, y, phi); the active joints are q = (q1, q2, q3).
+The closure equations F(X, q) = 0 (one per leg, see :mod:`.legs`) give, by differentiation,
+
+    A dX + B dq = 0,   A = dF/dX (3 x 3),   B = dF/dq (diagonal),
+
+so the first-order map of joint errors to pose errors is J = -A^-1 B. Row i of A is the wrench
+of leg i on the platform: a force along df_i/dC_i through C_i, whose moment about the platform
+centre P is the third entry. det A = 0 is a Type 2 singularity, B_ii = 0 a Type 1 singularity.
+
+All functions are vectorized over leading axes ``...``; shapes are given in the docstrings.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .design import RobotDesign
+
+
+def rotation_apply(phi: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """R(phi) c for angles (...) and platform-frame points (K, 2); returns (..., K, 2)."""
+    cos, sin = np.cos(phi)[..., None], np.sin(phi)[..., None]
+    px, py = points[:, 0], points[:, 1]
+    return np.stack([cos * px - sin * py, sin * px + cos * py], axis=-1)
+
+
+def attachment_points(design: RobotDesign, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World attachment points C_i and lever vectors R(phi) c_i.
+
+    Args:
+        poses: (..., 3) poses [m, m, rad].
+    Returns:
+        points: (..., 3, 2) C_i [m]; levers: (..., 3, 2) C_i - P [m].
+    """
+    levers = rotation_apply(poses[..., 2], design.platform_points)
+    return poses[..., None, :2] + levers, levers
+
+
+def inverse_kinematics(design: RobotDesign, poses: np.ndarray) -> np.ndarray:
+    """Active-joint values in each leg's working mode, (..., 3); NaN where a leg cannot reach.
+
+    Joint limits are not applied; see :func:`joints_within_limits`.
+    """
+    points, _ = attachment_points(design, poses)
+    return np.stack([leg.inverse(points[..., i, :]) for i, leg in enumerate(design.legs)], axis=-1)
+
+
+def joints_within_limits(design: RobotDesign, q: np.ndarray, margin: np.ndarray) -> np.ndarray:
+    """(..., 3) mask: joint i stays within its limits over [q_i - margin_i, q_i + margin_i]."""
+    return np.stack(
+        [leg.within_limits(q[..., i], margin[i]) for i, leg in enumerate(design.legs)], axis=-1
+    )
+
+
+def closure_residual(design: RobotDesign, poses: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """F(X, q), (..., 3)."""
+    points, _ = attachment_points(design, poses)
+    return np.stack(
+        [leg.constraint(points[..., i, :], q[..., i]) for i, leg in enumerate(design.legs)], axis=-1
+    )
+
+
+def constraint_jacobians(
+    design: RobotDesign, poses: np.ndarray, q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Residual and the Jacobians of the closure equations.
+
+    Returns:
+        residual: (..., 3) F(X, q);
+        a_matrix: (..., 3, 3) A = dF/dX, row i = (wrench direction g_i, moment of g_i about P);
+        b_diagonal: (..., 3) diagonal of B = dF/dq.
+    """
+    points, levers = attachment_points(design, poses)
+    residual, rows, b_diagonal = [], [], []
+    for i, leg in enumerate(design.legs):
+        c_i, q_i = points[..., i, :], q[..., i]
+        grad_c, grad_q = leg.gradients(c_i, q_i)
+        moment = levers[..., i, 0] * grad_c[..., 1] - levers[..., i, 1] * grad_c[..., 0]
+        rows.append(np.concatenate([grad_c, moment[..., None]], axis=-1))
+        residual.append(leg.constraint(c_i, q_i))
+        b_diagonal.append(grad_q)
+    return np.stack(residual, axis=-1), np.stack(rows, axis=-2), np.stack(b_diagonal, axis=-1)
+
+
+# ------------------------------------------------------------------- 3 x 3 algebra
+
+
+def det3(m: np.ndarray) -> np.ndarray:
+    """Determinants of (..., 3, 3) matrices, closed form, (...)."""
+    return (
+        m[..., 0, 0] * (m[..., 1, 1] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 1])
+        - m[..., 0, 1] * (m[..., 1, 0] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 0])
+        + m[..., 0, 2] * (m[..., 1, 0] * m[..., 2, 1] - m[..., 1, 1] * m[..., 2, 0])
+    )
+
+
+def adjugate3(m: np.ndarray) -> np.ndarray:
+    """Adjugate (transposed cofactor matrix) of (..., 3, 3) matrices; m @ adj = det * I."""
+    a, b, c = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    d, e, f = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    g, h, k = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    return np.stack(
+        [
+            np.stack([e * k - f * h, c * h - b * k, b * f - c * e], axis=-1),
+            np.stack([f * g - d * k, a * k - c * g, c * d - a * f], axis=-1),
+            np.stack([d * h - e * g, b * g - a * h, a * e - b * d], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def solve3(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve m x = rhs for (..., 3, 3) m and (..., 3) rhs by Cramer's rule (closed form)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.einsum("...ij,...j->...i", adjugate3(m), rhs) / det3(m)[..., None]
+
+
+def forward_jacobian(a_matrix: np.ndarray, b_diagonal: np.ndarray) -> np.ndarray:
+    """J = -A^-1 B, (..., 3, 3): column j is dX/dq_j."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inverse = adjugate3(a_matrix) / det3(a_matrix)[..., None, None]
+    return -inverse * b_diagonal[..., None, :]
+
+
+# -------------------------------------------------------------- direct kinematics
+
+
+def direct_kinematics_newton(
+    design: RobotDesign,
+    q: np.ndarray,
+    start: np.ndarray,
+    *,
+    tolerance: float = 1e-15,
+    max_iterations: int = 30,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Newton-Raphson on F(X, q) = 0 from ``start``; the assembly mode is the one of ``start``.
+
+    Args:
+        q: (..., 3) active joints; start: (..., 3) initial poses (e.g. nominal + J dq).
+        tolerance: stop when every Newton step is below this [m and rad].
+    Returns:
+        poses: (..., 3); converged: (...) bool (step and residual small, finite).
+    """
+    # Near singularities some iterates blow up to inf/NaN; they are reported as not converged.
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        return _newton(design, q, start, tolerance, max_iterations)
+
+
+def _newton(design, q, start, tolerance, max_iterations):
+    poses = np.array(start, dtype=float, copy=True)
+    active = np.ones(poses.shape[:-1], dtype=bool)
+    scale = design.platform_scale
+    for _ in range(max_iterations):
+        residual, a_matrix, _ = constraint_jacobians(design, poses, q)
+        step = solve3(a_matrix, residual)
+        step = np.where(active[..., None], step, 0.0)
+        poses -= step
+        size = np.abs(step[..., :2]).max(axis=-1) + scale * np.abs(step[..., 2])
+        active &= ~(size <= tolerance)
+        if not active.any():
+            break
+    residual = closure_residual(design, poses, q)
+    converged = np.all(np.isfinite(poses), axis=-1) & (
+        np.abs(residual).max(axis=-1) <= 1e-12 * max(scale, 1.0) ** 2
+    )
+    return poses, converged
+
+
+def rpr_closed_form_solutions(design: RobotDesign, q: np.ndarray) -> np.ndarray:
+    """Both direct-kinematics solutions of a 3-RPR with actuated base revolute joints.
+
+    Each closure (C_i - A_i) x (cos q_i, sin q_i) = 0 is linear in v = (x, y, cos phi, sin phi):
+    three equations M v = r. Their solutions form the line v_p + t n (n spans the null space of
+    M); cos^2 + sin^2 = 1 is then a quadratic in t with up to two real roots.
+
+    Args:
+        q: (..., 3) base angles [rad].
+    Returns:
+        (..., 2, 3) poses; NaN where the roots are complex.
+    """
+    if any(leg.kind != ("RPR", 0) for leg in design.legs):
+        raise ValueError(
+            "closed-form direct kinematics needs three RPR legs with actuated base revolute"
+        )
+    sin, cos = np.sin(q), np.cos(q)
+    bases = np.stack([leg.base for leg in design.legs])  # (3, 2)
+    cx, cy = design.platform_points[:, 0], design.platform_points[:, 1]
+    m = np.stack([sin, -cos, cx * sin - cy * cos, -cy * sin - cx * cos], axis=-1)  # (..., 3, 4)
+    r = bases[:, 0] * sin - bases[:, 1] * cos
+    # Null vector: signed 3 x 3 minors of M.
+    minors = [det3(np.delete(m, k, axis=-1)) for k in range(4)]
+    null = np.stack([minors[0], -minors[1], minors[2], -minors[3]], axis=-1)
+    null /= np.linalg.norm(null, axis=-1, keepdims=True)
+    gram = np.einsum("...ik,...jk->...ij", m, m)
+    particular = np.einsum("...ki,...k->...i", m, solve3(gram, r))
+    pc, ps = particular[..., 2], particular[..., 3]
+    nc, ns = null[..., 2], null[..., 3]
+    qa = nc**2 + ns**2
+    qb = 2.0 * (pc * nc + ps * ns)
+    qc = pc**2 + ps**2 - 1.0
+    with np.errstate(invalid="ignore"):
+        root = np.sqrt(qb**2 - 4.0 * qa * qc)
+    solutions = []
+    for sign in (1.0, -1.0):
+        t = (-qb + sign * root) / (2.0 * qa)
+        v = particular + t[..., None] * null
+        solutions.append(
+            np.stack([v[..., 0], v[..., 1], np.arctan2(v[..., 3], v[..., 2])], axis=-1)
+        )
+    return np.stack(solutions, axis=-2)
+
+
+def rpr_closed_form_nearest(design: RobotDesign, q: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """The closed-form 3-RPR solution nearest to ``near`` (..., 3); returns (..., 3)."""
+    solutions = rpr_closed_form_solutions(design, q)
+    offset = solutions - near[..., None, :]
+    angle = np.angle(np.exp(1j * offset[..., 2]))
+    distance = np.hypot(offset[..., 0], offset[..., 1]) + design.platform_scale * np.abs(angle)
+    distance = np.where(np.isnan(distance), np.inf, distance)
+    pick = np.argmin(distance, axis=-1)
+    return np.take_along_axis(solutions, pick[..., None, None], axis=-2)[..., 0, :]
+
+
+# -------------------------------------------------------------- singularity measures
+
+
+def type2_measure(design: RobotDesign, a_matrix: np.ndarray) -> np.ndarray:
+    """Signed, dimensionless Type 2 measure det(A_n), (...).
+
+    A_n has the rows of A scaled to unit wrench direction and the moment column divided by the
+    platform scale, so |det A_n| <= ~1 for well-conditioned poses and 0 at a Type 2 singularity
+    (three wrenches concurrent or parallel). Its sign is the assembly mode's.
+    """
+    norms = np.linalg.norm(a_matrix[..., :2], axis=-1)  # (..., 3)
+    scaled = a_matrix / norms[..., None]
+    scaled = scaled * np.array([1.0, 1.0, 1.0 / design.platform_scale])
+    return det3(scaled)
+
+
+def type1_measure(design: RobotDesign, a_matrix: np.ndarray, b_diagonal: np.ndarray) -> np.ndarray:
+    """Signed, dimensionless Type 1 measure per leg, (..., 3); 0 at a Type 1 singularity.
+
+    B_ii / |g_i| divided by the leg's length scale (1 for an actuated slider): for a 3-PRR leg
+    this is the cosine between link and guide, for an RRR leg the sine of the elbow angle.
+    """
+    norms = np.linalg.norm(a_matrix[..., :2], axis=-1)
+    scales = []
+    for leg in design.legs:
+        if leg.actuated_is_prismatic:
+            scales.append(1.0)
+        elif leg.kind == ("RRR", 0):
+            scales.append(leg.proximal_length)
+        else:
+            scales.append(design.base_scale)
+    return b_diagonal / norms / np.array(scales)

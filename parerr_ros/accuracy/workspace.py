@@ -1,0 +1,124 @@
+"""Workspace regions of the platform centre: disk, polygon, rectangle.
+
+A region answers two questions: its bounding box, and which points lie strictly inside it.
+Boundary points are excluded on purpose: the paper's 3-PRR workspace edges are Type 1
+singular at phi = 0, and a grid point exactly on a boundary is not a usable pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Points closer than this to the boundary count as outside [m].
+BOUNDARY_MARGIN = 1e-9
+
+
+@dataclass(frozen=True)
+class DiskWorkspace:
+    """Disk of ``radius`` [m] about ``center`` (2,) [m]."""
+
+    center: np.ndarray
+    radius: float
+
+    kind = "disk"
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower-left and upper-right corners of the bounding box, each (2,) [m]."""
+        return self.center - self.radius, self.center + self.radius
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Boolean mask, shape (...), for points of shape (..., 2) [m]."""
+        d = points - self.center
+        return np.hypot(d[..., 0], d[..., 1]) < self.radius - BOUNDARY_MARGIN
+
+    def describe(self) -> str:
+        return f"disk r={self.radius:g} m about ({self.center[0]:g}, {self.center[1]:g}) m"
+
+
+@dataclass(frozen=True)
+class RectangleWorkspace:
+    """Axis-aligned rectangle from ``lower`` (2,) to ``upper`` (2,) [m]."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    kind = "rectangle"
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.lower.copy(), self.upper.copy()
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        inside_low = points > self.lower + BOUNDARY_MARGIN
+        inside_high = points < self.upper - BOUNDARY_MARGIN
+        return np.all(inside_low & inside_high, axis=-1)
+
+    def describe(self) -> str:
+        (x_low, y_low), (x_high, y_high) = self.lower, self.upper
+        return f"rectangle [{x_low:g}, {x_high:g}] x [{y_low:g}, {y_high:g}] m"
+
+
+@dataclass(frozen=True)
+class PolygonWorkspace:
+    """Simple polygon with ``vertices`` (K, 2) [m], in either winding order."""
+
+    vertices: np.ndarray
+
+    kind = "polygon"
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        px, py = points[..., 0], points[..., 1]
+        inside = np.zeros(px.shape, dtype=bool)
+        near_edge = np.zeros(px.shape, dtype=bool)
+        start = self.vertices
+        end = np.roll(self.vertices, -1, axis=0)
+        for (x1, y1), (x2, y2) in zip(start, end, strict=True):
+            # Even-odd ray casting towards +x.
+            crosses = (y1 > py) != (y2 > py)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x_cross = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
+            inside ^= crosses & (px < x_cross)
+            near_edge |= _distance_to_segment(px, py, x1, y1, x2, y2) <= BOUNDARY_MARGIN
+        return inside & ~near_edge
+
+    def describe(self) -> str:
+        return f"polygon with {len(self.vertices)} vertices"
+
+
+Workspace = DiskWorkspace | RectangleWorkspace | PolygonWorkspace
+
+
+def _distance_to_segment(px, py, x1, y1, x2, y2):
+    """Distance from points (px, py) to the segment (x1, y1)-(x2, y2)."""
+    dx, dy = x2 - x1, y2 - y1
+    length_sq = dx * dx + dy * dy
+    t = np.clip(((px - x1) * dx + (py - y1) * dy) / length_sq, 0.0, 1.0)
+    return np.hypot(px - (x1 + t * dx), py - (y1 + t * dy))
+
+
+def polygon_area(vertices: np.ndarray) -> float:
+    """Signed area (shoelace formula) of a polygon (K, 2) [m^2]; positive if CCW."""
+    x, y = vertices[:, 0], vertices[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def grid_points(workspace: Workspace, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Regular grid over the workspace's bounding box, aligned so that (0, 0) is a node.
+
+    Returns:
+        xs: (W,) column coordinates [m]; ys: (H,) row coordinates [m];
+        inside: (H, W) mask of nodes strictly inside the workspace.
+    """
+    lower, upper = workspace.bounds()
+    # Small tolerance so a bound that is a multiple of step is kept despite rounding.
+    first = np.ceil(lower / step - 1e-9).astype(np.int64)
+    last = np.floor(upper / step + 1e-9).astype(np.int64)
+    xs = np.arange(first[0], last[0] + 1) * step
+    ys = np.arange(first[1], last[1] + 1) * step
+    gx, gy = np.meshgrid(xs, ys)
+    inside = workspace.contains(np.stack([gx, gy], axis=-1))
+    return xs, ys, inside
