@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--json", action="store_true", help="print the summary as JSON (SI units)"
     )
 
+    from .ros_cli import add_ros_commands  # call-map, replay, log-info (ROS/MCAP, lazily)
+
+    add_ros_commands(commands, register_command)
     return parser
 
 
