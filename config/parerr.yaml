@@ -1,10 +1,16 @@
+# Default parameters of the parerr node:
+#   parerr_node --ros-args --params-file config/parerr.yaml
+# Units are SI: m and rad.
 parerr:
   ros__parameters:
-    robot: paper-3prr
-    method: auto
-    edge_points: 21
-    pose_topic: commanded_pose
-    pose_type: PoseStamped
-    mcap_path: ""
-    map_resolution: 0.005
-    qos_depth: 100
+    robot: paper-3prr              # built-in design (parerr robots) or path of a design YAML
+    method: auto                   # corners | edges | auto | exhaustive
+    edge_points: 21                # points per box edge, corners included (paper: 20 intervals)
+    pose_topic: commanded_pose     # relative name: remap with -r commanded_pose:=/stage/cmd
+    pose_type: PoseStamped         # PoseStamped (yaw from quaternion) or Pose2D
+    mcap_path: ""                  # MCAP log to write, e.g. out/parerr.mcap; "" = no log
+    map_resolution: 0.005          # default grid step of ~/compute_error_map [m]
+    qos_depth: 100                 # pose subscription / pose_error publisher queue depth
+    position_error_limit: 0.0      # WARN on /diagnostics above this [m]; 0 = off
+    orientation_error_limit: 0.0   # WARN on /diagnostics above this [rad]; 0 = off
+    diagnostics_period: 1.0        # /diagnostics summary period [s]

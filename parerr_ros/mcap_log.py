@@ -82,7 +82,7 @@ from pathlib import Path
 from typing import Any, BinaryIO, NamedTuple
 
 from mcap.exceptions import McapError
-from mcap.records import Channel, Footer, Header, Message, Schema
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 from mcap.writer import Writer as _McapWriter
@@ -612,6 +612,13 @@ class McapLogWriter:
             entry = self._entry_locked(service_topics(service)[1], response)
             self._write_locked(entry, data, log_time_ns, publish_time_ns, int(call_id))
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Write an MCAP metadata record (e.g. the design and method a log was made with)."""
+        with self._lock:
+            self._check_open()
+            self._sink.writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+            self._sink.pending = True
+
     def flush(self) -> None:
         """Finish the current chunk and hand everything to the operating system now."""
         with self._lock:
@@ -638,6 +645,7 @@ class _ScanResult:
     problem: str | None = None
     schemas: dict[int, Schema] = dataclasses.field(default_factory=dict)
     channels: dict[int, Channel] = dataclasses.field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
     message_count: int = 0
 
 
@@ -677,6 +685,8 @@ def _scan(path: str | os.PathLike[str], result: _ScanResult) -> Iterator[Message
                 result.schemas[record.id] = record
             elif isinstance(record, Channel):
                 result.channels[record.id] = record
+            elif isinstance(record, Metadata):
+                result.metadata[record.name] = dict(record.metadata)
             elif isinstance(record, Header):
                 if record.profile != PROFILE:
                     raise ValueError(f"{path}: MCAP profile {record.profile!r}, not 'ros2'")
@@ -689,7 +699,8 @@ def read_log_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Summary of a log: what ``ros2 bag info`` shows, plus whether the file is complete.
 
     Returns ``{"path", "profile", "library", "complete", "problem", "message_count", "start_ns",
-    "end_ns", "duration_s", "topics": [{"topic", "type", "count", "first_ns", "last_ns",
+    "end_ns", "duration_s", "metadata": {name: {key: value}},
+    "topics": [{"topic", "type", "count", "first_ns", "last_ns",
     "message_encoding", "schema_encoding", "offered_qos_profiles", "topic_type_hash"}]}``, topics
     sorted by name (topics without messages have count 0 and ``None`` times).
     ``start_ns``/``end_ns`` are the first/last log times (``None`` for an empty log). For a file
@@ -741,6 +752,7 @@ def read_log_info(path: str | os.PathLike[str]) -> dict[str, Any]:
         "end_ns": end,
         "duration_s": (end - start) / 1e9 if start is not None and end is not None else 0.0,
         "topics": topics,
+        "metadata": result.metadata,
     }
 
 

@@ -6,6 +6,282 @@ work without them.
 
 from __future__ import annotations
 
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_SERVICE = "/parerr/compute_error_map"
+POSE_TYPE_NAMES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Pose2D")
+POSE_ERROR_TYPE = "parerr_msgs/msg/PoseError"
+
 
 def add_ros_commands(commands, register) -> None:
-    """Add the ROS/MCAP subcommands to the ``parerr`` sub-parsers (filled in by the node work)."""
+    """Add call-map, replay and log-info to the ``parerr`` sub-parsers."""
+    call = commands.add_parser(
+        "call-map", help="call a running node's compute_error_map service and save the map"
+    )
+    phi = call.add_mutually_exclusive_group(required=True)
+    phi.add_argument("--phi-deg", type=float, help="platform orientation [degrees]")
+    phi.add_argument("--phi", type=float, help="platform orientation [rad]")
+    call.add_argument(
+        "--resolution", type=float, default=0.0, help="grid step [m]; 0 = node default"
+    )
+    call.add_argument(
+        "--method", default="", help="corners|edges|auto|exhaustive; empty = node default"
+    )
+    call.add_argument(
+        "--service", default=DEFAULT_SERVICE, help=f"service name (default {DEFAULT_SERVICE})"
+    )
+    call.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the service")
+    call.add_argument("--out", type=Path, help="folder for errors.npz and summary.json")
+    call.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    register("call-map", cmd_call_map)
+
+    replay = commands.add_parser(
+        "replay", help="republish the commanded poses of an MCAP log, or --verify them"
+    )
+    replay.add_argument("log", type=Path, help="MCAP log written by the node (mcap_path)")
+    replay.add_argument(
+        "--rate", type=float, default=1.0, help="speed factor (2 = twice as fast; 0 = no pauses)"
+    )
+    replay.add_argument(
+        "--topic", help="logged pose topic to replay (default: the one pose topic in the log)"
+    )
+    replay.add_argument("--remap", help="publish on this topic instead of the logged one")
+    replay.add_argument(
+        "--wait", type=float, default=5.0, help="seconds to wait for a subscriber before starting"
+    )
+    replay.add_argument(
+        "--verify",
+        action="store_true",
+        help="recompute every logged pose and compare with the logged PoseError "
+        "(no ROS graph needed)",
+    )
+    replay.add_argument(
+        "--robot", help="design to verify against (default: the one recorded in the log)"
+    )
+    replay.add_argument(
+        "--method", help="method to verify with (default: the one recorded in the log)"
+    )
+    replay.add_argument(
+        "--tolerance",
+        type=float,
+        default=1e-9,
+        help="relative tolerance of --verify (default 1e-9)",
+    )
+    register("replay", cmd_replay)
+
+    info = commands.add_parser(
+        "log-info", help="topics, types, counts and time span of an MCAP log"
+    )
+    info.add_argument("log", type=Path)
+    info.add_argument("--json", action="store_true", help="print JSON")
+    register("log-info", cmd_log_info)
+
+
+# ------------------------------------------------------------------------ call-map
+
+
+def cmd_call_map(args, parser) -> int:
+    import rclpy
+
+    from parerr_msgs.srv import ComputeErrorMap
+
+    from .cli import format_map_summary
+    from .conversions import error_map_from_response
+
+    request = ComputeErrorMap.Request()
+    request.phi = args.phi if args.phi is not None else math.radians(args.phi_deg)
+    request.resolution = args.resolution
+    request.method = args.method
+    rclpy.init()
+    try:
+        node = rclpy.create_node("parerr_call_map")
+        client = node.create_client(ComputeErrorMap, args.service)
+        if not client.wait_for_service(timeout_sec=args.timeout):
+            print(
+                f"parerr: service {args.service} not available after {args.timeout} s "
+                "(is parerr_node running, same ROS_DOMAIN_ID?)",
+                file=sys.stderr,
+            )
+            return 1
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future)
+        response = future.result()
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        rclpy.try_shutdown()
+    if not response.success:
+        print(f"parerr: map refused: {response.message}", file=sys.stderr)
+        return 1
+    error_map = error_map_from_response(response)
+    summary = error_map.summary()
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        error_map.save(args.out / "errors.npz")
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_map_summary(summary))
+        if args.out is not None:
+            print(f"wrote {args.out / 'errors.npz'} and {args.out / 'summary.json'}")
+    return 0
+
+
+# ------------------------------------------------------------------------ replay
+
+
+def _pose_topic(info: dict, wanted: str | None, parser) -> str:
+    topics = [t["topic"] for t in info["topics"] if t["type"] in POSE_TYPE_NAMES]
+    if wanted is not None:
+        if wanted not in topics:
+            parser.error(
+                f"topic {wanted} is not a logged pose topic (have: {', '.join(topics) or 'none'})"
+            )
+        return wanted
+    if len(topics) != 1:
+        parser.error(
+            f"the log has {len(topics)} pose topics ({', '.join(topics)}); choose one with --topic"
+        )
+    return topics[0]
+
+
+def cmd_replay(args, parser) -> int:
+    from .mcap_log import read_log_info
+
+    if not args.log.is_file():
+        parser.error(f"{args.log}: no such file")
+    info = read_log_info(args.log)
+    topic = _pose_topic(info, args.topic, parser)
+    if args.verify:
+        return _verify(args, info, topic)
+    if not (math.isfinite(args.rate) and args.rate >= 0):
+        parser.error(f"--rate must be >= 0 (got {args.rate})")
+    return _republish(args, info, topic)
+
+
+def _republish(args, info: dict, topic: str) -> int:
+    import rclpy
+    from geometry_msgs.msg import Pose2D, PoseStamped
+
+    from .mcap_log import iter_messages
+
+    pose_type = next(t["type"] for t in info["topics"] if t["topic"] == topic)
+    message_class = PoseStamped if pose_type.endswith("PoseStamped") else Pose2D
+    target = args.remap or topic
+    rclpy.init()
+    count = 0
+    try:
+        node = rclpy.create_node("parerr_replay")
+        publisher = node.create_publisher(message_class, target, 1000)
+        deadline = time.monotonic() + args.wait
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if publisher.get_subscription_count() == 0:
+            print(
+                f"parerr: no subscriber on {target} after {args.wait} s; replaying anyway",
+                file=sys.stderr,
+            )
+        started = time.monotonic()
+        first_ns = None
+        for _, _, log_time_ns, _, message in iter_messages(args.log, topics=[topic]):
+            if first_ns is None:
+                first_ns = log_time_ns
+            if args.rate > 0:
+                due = started + (log_time_ns - first_ns) * 1e-9 / args.rate
+                pause = due - time.monotonic()
+                if pause > 0:
+                    time.sleep(pause)
+            publisher.publish(message)
+            count += 1
+        # Give DDS a moment to deliver the last messages before the publisher goes away.
+        time.sleep(0.2)
+    except KeyboardInterrupt:
+        print(f"parerr: interrupted after {count} poses", file=sys.stderr)
+        return 130
+    finally:
+        rclpy.try_shutdown()
+    print(f"replayed {count} poses from {args.log} on {target}")
+    return 0
+
+
+def _verify(args, info: dict, topic: str) -> int:
+    from .accuracy import load_design
+    from .conversions import pose_error_from_message
+    from .mcap_log import iter_messages
+
+    recorded = info.get("metadata", {}).get("parerr", {})
+    robot = args.robot or recorded.get("robot")
+    method = args.method or recorded.get("method") or "auto"
+    edge_points = int(recorded.get("edge_points", 21))
+    if robot is None:
+        print("parerr: the log records no design; pass --robot", file=sys.stderr)
+        return 2
+    design = load_design(robot)
+    error_topics = [t["topic"] for t in info["topics"] if t["type"] == POSE_ERROR_TYPE]
+    poses, logged = [], []
+    for message_topic, _, _, _, message in iter_messages(args.log, topics=[topic, *error_topics]):
+        (poses if message_topic == topic else logged).append(message)
+    if len(poses) != len(logged):
+        print(
+            f"parerr: {len(poses)} poses but {len(logged)} PoseError messages in the log; "
+            "comparing the first pairs in order",
+            file=sys.stderr,
+        )
+    differences = 0
+    for index, (pose, old) in enumerate(zip(poses, logged, strict=False)):
+        new = pose_error_from_message(design, pose, method, edge_points)
+        problem = _difference(old, new, args.tolerance)
+        if problem:
+            differences += 1
+            if differences <= 20:
+                print(
+                    f"pose {index} ({new.x:.6g} m, {new.y:.6g} m, "
+                    f"{math.degrees(new.phi):.6g} deg): {problem}"
+                )
+    compared = min(len(poses), len(logged))
+    print(
+        f"verified {compared} poses against {robot} ({method}): {differences} differ "
+        f"(relative tolerance {args.tolerance:g})"
+    )
+    return 1 if differences else 0
+
+
+def _difference(old, new, tolerance: float) -> str:
+    if old.status != new.status:
+        return f"status {old.status} -> {new.status} ({new.status_detail})"
+    problems = []
+    for field, scale, unit in (
+        ("max_position_error", 1e6, "µm"),
+        ("max_orientation_error", 180 / math.pi, "deg"),
+    ):
+        a, b = getattr(old, field), getattr(new, field)
+        if math.isnan(a) and math.isnan(b):
+            continue
+        if not math.isclose(a, b, rel_tol=tolerance, abs_tol=0.0):
+            problems.append(f"{field} {a * scale:.9g} -> {b * scale:.9g} {unit}")
+    return "; ".join(problems)
+
+
+# ------------------------------------------------------------------------ log-info
+
+
+def cmd_log_info(args, parser) -> int:
+    from .mcap_log import read_log_info
+
+    if not args.log.is_file():
+        parser.error(f"{args.log}: no such file")
+    info = read_log_info(args.log)
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+        return 0
+    print(f"{args.log}: {info['message_count']} messages, {info.get('duration_s', 0.0):.3f} s")
+    for topic in info["topics"]:
+        print(f"  {topic['topic']:40s} {topic['type']:45s} {topic['count']:8d}")
+    for note in info.get("notes", []):
+        print(f"  note: {note}")
+    return 0

@@ -106,6 +106,21 @@ def polygon_area(vertices: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
+def _grid_indices(workspace: Workspace, step: float) -> tuple[np.ndarray, np.ndarray]:
+    lower, upper = workspace.bounds()
+    # Small tolerance so a bound that is a multiple of step is kept despite rounding.
+    first = np.ceil(lower / step - 1e-9).astype(np.int64)
+    last = np.floor(upper / step + 1e-9).astype(np.int64)
+    return first, last
+
+
+def grid_shape(workspace: Workspace, step: float) -> tuple[int, int]:
+    """(H, W) of :func:`grid_points` without building the grid (to refuse huge requests)."""
+    first, last = _grid_indices(workspace, step)
+    width, height = (last - first + 1).tolist()
+    return height, width
+
+
 def grid_points(workspace: Workspace, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Regular grid over the workspace's bounding box, aligned so that (0, 0) is a node.
 
@@ -113,10 +128,7 @@ def grid_points(workspace: Workspace, step: float) -> tuple[np.ndarray, np.ndarr
         xs: (W,) column coordinates [m]; ys: (H,) row coordinates [m];
         inside: (H, W) mask of nodes strictly inside the workspace.
     """
-    lower, upper = workspace.bounds()
-    # Small tolerance so a bound that is a multiple of step is kept despite rounding.
-    first = np.ceil(lower / step - 1e-9).astype(np.int64)
-    last = np.floor(upper / step + 1e-9).astype(np.int64)
+    first, last = _grid_indices(workspace, step)
     xs = np.arange(first[0], last[0] + 1) * step
     ys = np.arange(first[1], last[1] + 1) * step
     gx, gy = np.meshgrid(xs, ys)

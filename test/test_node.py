@@ -1,0 +1,275 @@
+"""The node in-process: one executor with the node and a test node (plain pytest + rclpy)."""
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Pose2D, PoseStamped
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+
+from parerr_msgs.msg import PoseError
+from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
+from parerr_ros.accuracy import Status, load_design, local_max_errors
+from parerr_ros.accuracy.errormap import compute_error_map
+from parerr_ros.node import AccuracyNode, ConfigError
+
+TIMEOUT = 20.0
+
+
+class Harness:
+    """An AccuracyNode and a test node spinning on one multi-threaded executor."""
+
+    def __init__(self, **parameters):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+        self.node = AccuracyNode(context=self.context, parameter_overrides=overrides)
+        self.tester = rclpy.create_node("tester", context=self.context)
+        self.received: list[PoseError] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self.tester.create_subscription(PoseError, "/parerr/pose_error", self.received.append, 1000)
+        self.tester.create_subscription(
+            DiagnosticArray, "/diagnostics", self.diagnostics.append, 100
+        )
+        pose_class = Pose2D if parameters.get("pose_type") == "Pose2D" else PoseStamped
+        self.publisher = self.tester.create_publisher(pose_class, "/commanded_pose", 1000)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.tester)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        wait_until(lambda: self.publisher.get_subscription_count() > 0)
+        wait_until(lambda: self.node.pose_error_publisher.get_subscription_count() > 0)
+
+    def call(self, service_type, name, request):
+        client = self.tester.create_client(service_type, name)
+        assert client.wait_for_service(timeout_sec=TIMEOUT)
+        future = client.call_async(request)
+        wait_until(future.done, timeout=120.0)
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.close()
+        self.node.destroy_node()
+        self.tester.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def wait_until(condition, timeout=TIMEOUT):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError("timed out waiting")
+        time.sleep(0.01)
+
+
+def pose_stamped(x, y, phi, stamp_ns=0, quaternion=None):
+    message = PoseStamped()
+    message.header.frame_id = "stage"
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    message.pose.position.x, message.pose.position.y = x, y
+    qx, qy, qz, qw = quaternion or (0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2))
+    message.pose.orientation.x, message.pose.orientation.y = qx, qy
+    message.pose.orientation.z, message.pose.orientation.w = qz, qw
+    return message
+
+
+@pytest.fixture
+def harness():
+    instance = Harness(robot="paper-3prr", position_error_limit=15e-6, diagnostics_period=0.2)
+    yield instance
+    instance.close()
+
+
+def test_published_errors_equal_the_offline_core(harness, prr):
+    rng = np.random.default_rng(0)
+    poses = np.column_stack(
+        [rng.uniform(-0.1, 0.1, 30), rng.uniform(-0.1, 0.1, 30), rng.uniform(-0.2, 0.2, 30)]
+    )
+    for index, (x, y, phi) in enumerate(poses):
+        harness.publisher.publish(pose_stamped(x, y, phi, stamp_ns=index + 1))
+    wait_until(lambda: len(harness.received) == len(poses))
+    expected = local_max_errors(prr, poses, "auto")
+    by_stamp = {m.header.stamp.nanosec: m for m in harness.received}
+    for index in range(len(poses)):
+        message = by_stamp[index + 1]
+        assert message.header.frame_id == "stage"
+        assert message.status == Status.OK
+        assert message.x == poses[index, 0] and message.y == poses[index, 1]
+        assert message.phi == pytest.approx(poses[index, 2], abs=1e-15)
+        assert message.max_position_error == pytest.approx(
+            expected.max_position_error[index], rel=1e-12
+        )
+        assert message.max_orientation_error == pytest.approx(
+            expected.max_orientation_error[index], rel=1e-9
+        )
+        np.testing.assert_allclose(
+            message.nominal_joints, expected.nominal_joints[index], rtol=1e-12
+        )
+        np.testing.assert_array_equal(
+            message.position_worst_joint_errors, expected.position_worst_joint_errors[index]
+        )
+        assert message.method.startswith("auto: position=corners")
+        assert message.computation_time > 0
+
+
+def test_every_bad_pose_gets_exactly_one_flagged_message(harness):
+    cases = [
+        (pose_stamped(math.nan, 0.0, 0.0, 1), Status.INVALID, "NaN"),
+        (
+            pose_stamped(0.0, 0.0, 0.0, 2, quaternion=(0.0, 0.0, 0.0, 0.0)),
+            Status.INVALID,
+            "normalised",
+        ),
+        (
+            pose_stamped(0.0, 0.0, 0.0, 3, quaternion=(0.1, 0.0, 0.0, 0.995)),
+            Status.INVALID,
+            "about z",
+        ),
+        (pose_stamped(0.5, 0.5, 0.0, 4), Status.UNREACHABLE, "cannot reach"),
+        (pose_stamped(0.0, -0.16, 0.0, 5), Status.UNREACHABLE, "limits"),
+        (pose_stamped(0.0, -0.14999999, 0.0, 6), Status.SINGULAR, "Type 1"),
+        (pose_stamped(0.0, 0.0, 0.0, 7), Status.OK, ""),
+    ]
+    for message, _, _ in cases:
+        harness.publisher.publish(message)
+    wait_until(lambda: len(harness.received) == len(cases))
+    time.sleep(0.2)
+    assert len(harness.received) == len(cases)
+    by_stamp = {m.header.stamp.nanosec: m for m in harness.received}
+    for index, (_, status, text) in enumerate(cases):
+        message = by_stamp[index + 1]
+        assert message.status == status, message.status_detail
+        assert text in message.status_detail
+        if status != Status.OK:
+            assert math.isnan(message.max_position_error)
+
+
+def test_diagnostics_follow_the_limits(harness):
+    """15 µm limit: the centre (10.4 µm) is OK, a pose near the edge (> 15 µm) WARNs, a pose
+    outside the workspace is an ERROR."""
+    for pose, level in (((0.0, 0.0), 0), ((0.0, -0.145), 1), ((0.5, 0.5), 2)):
+        harness.diagnostics.clear()
+        for _ in range(3):
+            harness.publisher.publish(pose_stamped(*pose, 0.0))
+        wait_until(
+            lambda level=level: any(
+                a.status[0].level == bytes([level]) for a in harness.diagnostics
+            )
+        )
+        status = harness.diagnostics[-1].status[0]
+        assert status.hardware_id == "paper-3prr"
+        keys = {value.key for value in status.values}
+        assert "last max position error [m]" in keys
+
+
+def test_map_service_matches_the_core_while_poses_keep_flowing(harness, prr):
+    """An edges map takes seconds; poses sent at 50 Hz meanwhile are answered as they come."""
+    request = ComputeErrorMap.Request(phi=math.radians(10.0), resolution=0.004, method="edges")
+    client = harness.tester.create_client(ComputeErrorMap, "/parerr/compute_error_map")
+    assert client.wait_for_service(timeout_sec=TIMEOUT)
+    future = client.call_async(request)
+    sent = 0
+    backlog = []
+    while not future.done():
+        harness.publisher.publish(pose_stamped(0.01, 0.02, 0.0, sent + 1))
+        sent += 1
+        time.sleep(0.02)
+        backlog.append(sent - len(harness.received))
+    answered_during_map = len(harness.received)
+    response = future.result()
+    wait_until(lambda: len(harness.received) == sent)
+    assert sent > 50  # the map ran for more than a second of pose traffic
+    # ...and the poses were answered as they came, not after the map (margin for a busy CI).
+    assert answered_during_map >= 0.9 * sent
+    assert np.median(backlog) <= 1
+    assert response.success, response.message
+    expected = compute_error_map(prr, math.radians(10.0), 0.004, "edges")
+    assert (response.width, response.height) == (len(expected.xs), len(expected.ys))
+    assert response.origin_x == expected.xs[0] and response.resolution == pytest.approx(0.004)
+    np.testing.assert_array_equal(
+        np.asarray(response.max_position_error), expected.max_position_error.ravel()
+    )
+    np.testing.assert_array_equal(
+        np.asarray(response.status, dtype=np.uint8), expected.status.ravel()
+    )
+    summary = expected.summary()
+    assert response.n_poses == summary["n_poses"]
+    assert response.n_ok == summary["counts"]["ok"]
+    assert response.n_unreachable == summary["counts"]["unreachable"] > 0
+    assert response.max_position_error_value == summary["position_error"]["max"]
+    assert response.mean_orientation_error == pytest.approx(summary["orientation_error"]["mean"])
+
+
+def test_map_service_refuses_bad_requests(harness):
+    for request, text in (
+        (ComputeErrorMap.Request(phi=math.nan), "phi"),
+        (ComputeErrorMap.Request(resolution=-1.0), "resolution"),
+        (ComputeErrorMap.Request(method="magic"), "method"),
+        (ComputeErrorMap.Request(resolution=1e-5), "coarser"),
+    ):
+        response = harness.call(ComputeErrorMap, "/parerr/compute_error_map", request)
+        assert not response.success and text in response.message
+    # ... and the node still answers poses afterwards.
+    harness.publisher.publish(pose_stamped(0.0, 0.0, 0.0, 1))
+    wait_until(lambda: len(harness.received) == 1)
+
+
+def test_batch_service(harness, prr):
+    request = ComputePoseErrors.Request(
+        x=[0.0, 0.05, math.nan], y=[0.0, 0.01, 0.0], phi=[0.0, 0.1, 0.0]
+    )
+    response = harness.call(ComputePoseErrors, "/parerr/compute_pose_errors", request)
+    assert response.success
+    assert [r.status for r in response.results] == [Status.OK, Status.OK, Status.INVALID]
+    expected = local_max_errors(prr, [[0.05, 0.01, 0.1]])
+    assert response.results[1].max_position_error == expected.max_position_error[0]
+    bad = harness.call(
+        ComputePoseErrors, "/parerr/compute_pose_errors", ComputePoseErrors.Request(x=[0.0])
+    )
+    assert not bad.success and "same length" in bad.message
+
+
+def test_pose2d_input():
+    harness = Harness(robot="paper-3rpr", pose_type="Pose2D", method="corners")
+    try:
+        message = Pose2D(x=0.1, y=-0.05, theta=math.radians(10))
+        harness.publisher.publish(message)
+        wait_until(lambda: len(harness.received) == 1)
+        result = harness.received[0]
+        expected = local_max_errors(
+            load_design("paper-3rpr"), [[0.1, -0.05, math.radians(10)]], "corners"
+        )
+        assert result.max_position_error == expected.max_position_error[0]
+        assert result.method == "corners"
+        assert result.header.stamp.sec > 0  # Pose2D has no header: stamped on receipt
+    finally:
+        harness.close()
+
+
+@pytest.mark.parametrize(
+    ("parameters", "text"),
+    [
+        ({"robot": "nope"}, "robot"),
+        ({"method": "magic"}, "method"),
+        ({"edge_points": 1}, "edge_points"),
+        ({"pose_type": "Odometry"}, "pose_type"),
+        ({"map_resolution": -0.1}, "map_resolution"),
+        ({"qos_depth": 0}, "qos_depth"),
+    ],
+)
+def test_bad_parameters_stop_start_up_with_a_readable_message(parameters, text):
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+        with pytest.raises(ConfigError, match=text):
+            AccuracyNode(context=context, parameter_overrides=overrides)
+    finally:
+        rclpy.shutdown(context=context)
