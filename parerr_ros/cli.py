@@ -1,7 +1,8 @@
 """The ``parerr`` command line: offline analysis, and tools around the ROS 2 node.
 
-Offline commands (no ROS needed): ``robots``, ``pose``, ``map``. Commands that talk to a running
-node or read its logs (``call-map``, ``replay``, ``log-info``) import ROS or MCAP lazily.
+Offline commands (no ROS needed): ``robots``, ``pose``, ``map``, ``compare``. Commands that talk
+to a running node or read its logs (``call-map``, ``replay``, ``log-info``) import ROS or MCAP
+lazily.
 
 Interfaces are SI (m, rad); human-readable output shows µm and degrees, labelled.
 """
@@ -62,6 +63,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     error_map.add_argument(
         "--json", action="store_true", help="print the summary as JSON (SI units)"
+    )
+    error_map.add_argument(
+        "--png",
+        action="store_true",
+        help="also draw OUT/map.png: contour maps of both errors with the workspace boundary "
+        "and singular loci",
+    )
+
+    compare = commands.add_parser(
+        "compare",
+        help="first-order estimate (eq. 1) and dexterity next to the exact maxima",
+        description="Map the first-order error estimate (max over the box of |J dq|), the "
+        "condition number / dexterity of the homogenised Jacobian and the exact local maxima "
+        "at one orientation, and summarise where the classic indices mislead.",
+    )
+    _add_robot_options(compare)
+    _add_phi_options(compare, required=True)
+    compare.add_argument(
+        "--step",
+        type=float,
+        default=DEFAULT_MAP_STEP,
+        help=f"grid step [m] (default {DEFAULT_MAP_STEP})",
+    )
+    compare.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder for compare.png, compare.json and compare.npz (grids, SI units)",
+    )
+    compare.add_argument(
+        "--json", action="store_true", help="print the comparison as JSON (SI units)"
     )
 
     from .ros_cli import add_ros_commands  # call-map, replay, log-info (ROS/MCAP, lazily)
@@ -157,17 +189,78 @@ def cmd_map(args, parser) -> int:
     phi = _phi_of(args)
     if not (math.isfinite(args.step) and args.step > 0):
         parser.error(f"--step must be a positive number of metres (got {args.step})")
-    error_map = compute_error_map(design, phi, args.step, args.method, args.edge_points)
+    error_map = _compute_map(args, design, phi)
     args.out.mkdir(parents=True, exist_ok=True)
     error_map.save(args.out / "errors.npz")
     summary = error_map.summary()
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    written = [args.out / "errors.npz", args.out / "summary.json"]
+    if args.png:
+        from .plotting import save_map_png  # matplotlib only when a picture is wanted
+
+        save_map_png(error_map, design, args.out / "map.png")
+        written.append(args.out / "map.png")
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         print(format_map_summary(summary))
-        print(f"wrote {args.out / 'errors.npz'} and {args.out / 'summary.json'}")
+        print("wrote " + ", ".join(str(path) for path in written))
     return 0
+
+
+def cmd_compare(args, parser) -> int:
+    from .accuracy.indices import compare_summary, format_comparison, index_map
+
+    design = load_design(args.robot)
+    phi = _phi_of(args)
+    if not (math.isfinite(args.step) and args.step > 0):
+        parser.error(f"--step must be a positive number of metres (got {args.step})")
+    error_map = _compute_map(args, design, phi)
+    indices = index_map(error_map, design)
+    summary = compare_summary(indices)
+    summary["method"] = error_map.method
+    written = []
+    if args.out is not None:
+        from .plotting import save_compare_png
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "compare.json").write_text(json.dumps(summary, indent=2) + "\n")
+        indices.save(args.out / "compare.npz")
+        save_compare_png(indices, design, args.out / "compare.png")
+        written = [args.out / name for name in ("compare.png", "compare.json", "compare.npz")]
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_comparison(summary))
+        if written:
+            print("wrote " + ", ".join(str(path) for path in written))
+    return 0
+
+
+def _compute_map(args, design, phi):
+    """compute_error_map with a progress bar on stderr when the terminal is interactive.
+
+    Quiet under ``--json`` or when stdout/stderr is not a terminal. For a bar that moves, the
+    map is computed in chunks of about 1 % of the poses instead of errormap.CHUNK_POSES; each
+    pose's result does not depend on the chunking.
+    """
+    from . import progress
+    from .accuracy import errormap
+
+    if args.json or not progress.interactive():
+        return compute_error_map(design, phi, args.step, args.method, args.edge_points)
+    _, _, inside = errormap.grid_points(design.workspace, args.step)
+    total = int(inside.sum())
+    default_chunk = errormap.CHUNK_POSES
+    errormap.CHUNK_POSES = int(min(default_chunk, max(500, total // 100)))
+    label = f"{design.name} phi={math.degrees(phi):.4g} deg"
+    try:
+        with progress.ProgressBar(label, enabled=True) as bar:
+            return compute_error_map(
+                design, phi, args.step, args.method, args.edge_points, progress=bar
+            )
+    finally:
+        errormap.CHUNK_POSES = default_chunk
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -275,7 +368,7 @@ def format_map_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-COMMANDS = {"robots": cmd_robots, "pose": cmd_pose, "map": cmd_map}
+COMMANDS = {"robots": cmd_robots, "pose": cmd_pose, "map": cmd_map, "compare": cmd_compare}
 
 
 def register_command(name: str, function) -> None:
