@@ -10,7 +10,7 @@ parerr:
     pose_type: PoseStamped         # PoseStamped (yaw from quaternion) or Pose2D
     mcap_path: ""                  # MCAP log to write, e.g. out/parerr.mcap; "" = no log
     map_resolution: 0.005          # default grid step of ~/compute_error_map [m]
-    qos_depth: 100                 # pose subscription / pose_error publisher queue depth
+    qos_depth: 1000                # pose subscription / pose_error queue depth (1 s at 1 kHz)
     position_error_limit: 0.0      # WARN on /diagnostics above this [m]; 0 = off
     orientation_error_limit: 0.0   # WARN on /diagnostics above this [rad]; 0 = off
     diagnostics_period: 1.0        # /diagnostics summary period [s]

@@ -64,7 +64,7 @@ PARAMETERS = {
     "pose_type": ("PoseStamped", "message type of pose_topic: PoseStamped or Pose2D"),
     "mcap_path": ("", "MCAP log file to write (empty: no log); must not exist yet"),
     "map_resolution": (0.005, "default grid step of compute_error_map [m]"),
-    "qos_depth": (100, "queue depth of the pose subscription and the pose_error publisher"),
+    "qos_depth": (1000, "queue depth of the pose subscription and the pose_error publisher"),
     "position_error_limit": (0.0, "WARN on /diagnostics above this position error [m]; 0 = off"),
     "orientation_error_limit": (
         0.0,

@@ -1,0 +1,270 @@
+"""parerr_node as a real process: params file, pose stream, map service, signals, MCAP log.
+
+The log is opened with two independent readers (rosbags' AnyReader on the bare .mcap file and
+mcap-ros2-support's decoder) and compared with what this test received over ROS.
+"""
+
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.executors import SingleThreadedExecutor
+from rosbags.highlevel import AnyReader
+from rosbags.typesys.msg import normalize_msgtype
+
+from parerr_msgs.msg import PoseError
+from parerr_msgs.srv import ComputeErrorMap
+from parerr_ros.accuracy import Status
+from parerr_ros.cli import main as parerr_main
+
+NODE = Path(sys.executable).parent / "parerr_node"
+POSES = 300
+
+
+def write_params(path: Path, **values) -> Path:
+    lines = ["parerr:", "  ros__parameters:"]
+    for key, value in values.items():
+        lines.append(f"    {key}: {value!r}" if isinstance(value, str) else f"    {key}: {value}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def start_node(params: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [str(NODE), "--ros-args", "--params-file", str(params)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def stop(process: subprocess.Popen, sig=signal.SIGINT) -> tuple[int, str]:
+    process.send_signal(sig)
+    try:
+        _, stderr = process.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        _, stderr = process.communicate()
+        raise AssertionError(f"node did not stop on {sig!r}: {stderr}") from None
+    return process.returncode, stderr
+
+
+class Client:
+    """A test node in this process talking to the node process."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("process_tester", context=self.context)
+        self.received: dict[int, PoseError] = {}
+        self.node.create_subscription(PoseError, "/parerr/pose_error", self._on_error, 1000)
+        self.publisher = self.node.create_publisher(PoseStamped, "/commanded_pose", 1000)
+        self.map_client = self.node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_error(self, message):
+        self.received[message.header.stamp.nanosec] = message
+
+    def wait_connected(self, process):
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            if (
+                self.publisher.get_subscription_count() > 0
+                and self.node.count_publishers("/parerr/pose_error") > 0
+            ):
+                return
+            if process.poll() is not None:
+                raise AssertionError(f"node exited: {process.communicate()[1]}")
+            time.sleep(0.05)
+        raise AssertionError("node not discovered")
+
+    def close(self):
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def commanded_poses() -> tuple[np.ndarray, list[Status]]:
+    """Valid poses inside the 3-PRR triangle, NaN poses and unreachable poses, interleaved."""
+    rng = np.random.default_rng(42)
+    poses, expected = [], []
+    for index in range(POSES):
+        if index % 10 == 3:
+            poses.append((math.nan, 0.0, 0.0))
+            expected.append(Status.INVALID)
+        elif index % 10 == 7:
+            poses.append((0.4 + rng.uniform(0, 0.1), 0.4, 0.0))
+            expected.append(Status.UNREACHABLE)
+        else:
+            poses.append(
+                (rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08), rng.uniform(-0.1, 0.1))
+            )
+            expected.append(Status.OK)
+    return np.array(poses), expected
+
+
+def stamped(index: int, pose) -> PoseStamped:
+    message = PoseStamped()
+    message.header.frame_id = "stage"
+    message.header.stamp.sec = 1
+    message.header.stamp.nanosec = index + 1
+    message.pose.position.x, message.pose.position.y = float(pose[0]), float(pose[1])
+    message.pose.orientation.z = math.sin(pose[2] / 2)
+    message.pose.orientation.w = math.cos(pose[2] / 2)
+    return message
+
+
+@pytest.fixture
+def client():
+    instance = Client()
+    yield instance
+    instance.close()
+
+
+def test_node_process_end_to_end(tmp_path, client):
+    log = tmp_path / "log" / "parerr.mcap"
+    params = write_params(
+        tmp_path / "params.yaml", robot="paper-3prr", method="auto", mcap_path=str(log)
+    )
+    process = start_node(params)
+    try:
+        client.wait_connected(process)
+        assert client.map_client.wait_for_service(timeout_sec=20)
+        poses, expected = commanded_poses()
+        map_future = None
+        for index, pose in enumerate(poses):
+            client.publisher.publish(stamped(index, pose))
+            if index == 100:
+                request = ComputeErrorMap.Request(phi=0.0, resolution=0.004, method="edges")
+                map_future = client.map_client.call_async(request)
+            time.sleep(0.004)
+        deadline = time.monotonic() + 60
+        while (
+            len(client.received) < POSES or not map_future.done()
+        ) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        answered_before_map_done = len(client.received)
+        response = map_future.result()
+    finally:
+        code, stderr = stop(process, signal.SIGINT)
+    assert code == 0, stderr
+    assert "Traceback" not in stderr
+    assert response is not None and response.success, response.message
+    assert answered_before_map_done == POSES  # exactly one PoseError per pose
+    statuses = [client.received[index + 1].status for index in range(POSES)]
+    assert statuses == expected
+    assert response.n_poses > 5000 and response.n_ok == response.n_poses
+
+    check_log_with_rosbags(log, client.received, response)
+    check_log_with_mcap_ros2(log, client.received)
+    assert parerr_main(["replay", str(log), "--verify"]) == 0
+    assert parerr_main(["log-info", str(log)]) == 0
+
+
+def check_log_with_rosbags(log: Path, received: dict[int, PoseError], response) -> None:
+    counts: dict[str, int] = {}
+    with AnyReader([log]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types["/commanded_pose"] == "geometry_msgs/msg/PoseStamped"
+        assert types["/parerr/pose_error"] == "parerr_msgs/msg/PoseError"
+        for connection, _, raw in reader.messages():
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+            message = reader.typestore.deserialize_cdr(raw, normalize_msgtype(connection.msgtype))
+            if connection.topic == "/parerr/pose_error":
+                original = received[message.header.stamp.nanosec]
+                assert message.status == original.status
+                np.testing.assert_equal(message.max_position_error, original.max_position_error)
+                np.testing.assert_equal(
+                    message.max_orientation_error, original.max_orientation_error
+                )
+                assert message.method == original.method
+                np.testing.assert_array_equal(
+                    message.position_worst_joint_errors, original.position_worst_joint_errors
+                )
+            elif connection.topic.endswith("compute_error_map/response"):
+                assert message.n_ok == response.n_ok
+                np.testing.assert_array_equal(
+                    message.max_position_error, response.max_position_error
+                )
+    assert counts["/commanded_pose"] == POSES
+    assert counts["/parerr/pose_error"] == POSES
+    assert counts["/parerr/compute_error_map/request"] == 1
+    assert counts["/parerr/compute_error_map/response"] == 1
+
+
+def check_log_with_mcap_ros2(log: Path, received: dict[int, PoseError]) -> None:
+    poses = 0
+    errors = 0
+    with log.open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        for schema, channel, _, message in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            if channel.topic == "/commanded_pose":
+                poses += 1
+                assert message.header.frame_id == "stage"
+            elif channel.topic == "/parerr/pose_error":
+                errors += 1
+                original = received[message.header.stamp.nanosec]
+                np.testing.assert_equal(message.max_position_error, original.max_position_error)
+                assert message.status_detail == original.status_detail
+    assert (poses, errors) == (POSES, POSES)
+
+
+def test_sigterm_finalizes_the_log(tmp_path, client):
+    log = tmp_path / "term.mcap"
+    process = start_node(
+        write_params(tmp_path / "params.yaml", robot="paper-3rpr", mcap_path=str(log))
+    )
+    try:
+        client.wait_connected(process)
+        for index in range(20):
+            client.publisher.publish(stamped(index, (0.01 * index, 0.0, 0.0)))
+        deadline = time.monotonic() + 20
+        while len(client.received) < 20 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        code, stderr = stop(process, signal.SIGTERM)
+    assert code == 0, stderr
+    assert "Traceback" not in stderr
+    with AnyReader([log]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts == {"/commanded_pose": 20, "/parerr/pose_error": 20}
+
+
+@pytest.mark.parametrize(
+    ("values", "text"),
+    [
+        ({"robot": "no-such-robot"}, "robot"),
+        ({"method": "magic"}, "method"),
+        ({"edge_points": "many"}, "edge_points"),
+    ],
+)
+def test_bad_config_exits_with_one_readable_message(tmp_path, values, text):
+    process = start_node(write_params(tmp_path / "params.yaml", **values))
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 2
+    assert "Traceback" not in stderr
+    assert "bad configuration" in stderr and text in stderr
+
+
+def test_existing_log_is_not_overwritten(tmp_path):
+    log = tmp_path / "old.mcap"
+    log.write_bytes(b"precious")
+    process = start_node(write_params(tmp_path / "params.yaml", mcap_path=str(log)))
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 2 and "mcap_path" in stderr
+    assert log.read_bytes() == b"precious"
