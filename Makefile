@@ -39,7 +39,7 @@ help:
 	@echo "make setup      create .venv (pinned ROS wheels etc.), build parerr_msgs, pip install -e ."
 	@echo "make lint       ruff check ."
 	@echo "make test       setup + lint + pytest -q test"
-	@echo "make run        error map of paper-3prr at phi=0 into out/map"
+	@echo "make run        parerr_node on config/parerr.yaml with a demo publisher (log: out/demo.mcap)"
 	@echo "make bench      bench/run.py"
 	@echo "make clean      remove build/ and out/;  make distclean: also .venv/"
 
@@ -95,8 +95,10 @@ test: setup lint
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
 	    $(PY) -m pytest -q test
 
+# The main job: parerr_node on the default params file, fed by a short demo publisher.
 run: setup
-	$(VENV)/bin/parerr map --robot paper-3prr --phi-deg 0 --out out/map
+	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
+	    $(VENV)/bin/parerr demo --params config/parerr.yaml --log out/demo.mcap
 
 bench: setup
 	$(PY) bench/run.py

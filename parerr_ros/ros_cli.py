@@ -37,6 +37,10 @@ def add_ros_commands(commands, register) -> None:
     call.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the service")
     call.add_argument("--out", type=Path, help="folder for errors.npz and summary.json")
     call.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    call.add_argument("--png", action="store_true", help="also draw OUT/map.png (needs --out)")
+    call.add_argument(
+        "--robot", help="design the node runs, for the picture's singular loci (default: by name)"
+    )
     register("call-map", cmd_call_map)
 
     replay = commands.add_parser(
@@ -80,6 +84,10 @@ def add_ros_commands(commands, register) -> None:
     info.add_argument("--json", action="store_true", help="print JSON")
     register("log-info", cmd_log_info)
 
+    from .demo import add_demo_command
+
+    add_demo_command(commands, register)
+
 
 # ------------------------------------------------------------------------ call-map
 
@@ -92,6 +100,8 @@ def cmd_call_map(args, parser) -> int:
     from .cli import format_map_summary
     from .conversions import error_map_from_response
 
+    if args.png and args.out is None:
+        parser.error("--png needs --out DIR")
     request = ComputeErrorMap.Request()
     request.phi = args.phi if args.phi is not None else math.radians(args.phi_deg)
     request.resolution = args.resolution
@@ -123,6 +133,11 @@ def cmd_call_map(args, parser) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         error_map.save(args.out / "errors.npz")
         (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        if args.png:
+            from .accuracy import load_design
+            from .plotting import save_map_png
+
+            save_map_png(error_map, load_design(args.robot or response.robot), args.out / "map.png")
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -271,17 +286,34 @@ def _difference(old, new, tolerance: float) -> str:
 
 
 def cmd_log_info(args, parser) -> int:
-    from .mcap_log import read_log_info
-
     if not args.log.is_file():
         parser.error(f"{args.log}: no such file")
-    info = read_log_info(args.log)
     if args.json:
-        print(json.dumps(info, indent=2, default=str))
+        from .mcap_log import read_log_info
+
+        print(json.dumps(read_log_info(args.log), indent=2, default=str))
         return 0
-    print(f"{args.log}: {info['message_count']} messages, {info.get('duration_s', 0.0):.3f} s")
-    for topic in info["topics"]:
-        print(f"  {topic['topic']:40s} {topic['type']:45s} {topic['count']:8d}")
-    for note in info.get("notes", []):
-        print(f"  note: {note}")
+    print_log_info(args.log)
     return 0
+
+
+def print_log_info(path: Path) -> None:
+    """Human-readable summary of a log: topics, types, counts, time span."""
+    from .mcap_log import read_log_info
+
+    info = read_log_info(path)
+    start = info["start_ns"]
+    span = (
+        f"from {time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime(start / 1e9))} UTC, "
+        f"{info['duration_s']:.3f} s"
+        if start is not None
+        else "empty"
+    )
+    print(f"{path}: {info['message_count']} messages, {span}, profile {info['profile']}")
+    for topic in info["topics"]:
+        print(f"  {topic['topic']:44s} {topic['type']:46s} {topic['count']:8d}")
+    recorded = info.get("metadata", {}).get("parerr")
+    if recorded:
+        print(f"  recorded with robot {recorded.get('robot')}, method {recorded.get('method')}")
+    if info.get("problem"):
+        print(f"  warning: {info['problem']}")
