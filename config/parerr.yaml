@@ -14,3 +14,4 @@ parerr:
     position_error_limit: 0.0      # WARN on /diagnostics above this [m]; 0 = off
     orientation_error_limit: 0.0   # WARN on /diagnostics above this [rad]; 0 = off
     diagnostics_period: 1.0        # /diagnostics summary period [s]
+    map_frame_id: stage            # frame_id of the latched error-map images

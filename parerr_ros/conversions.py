@@ -127,8 +127,8 @@ def fill_map_response(
     response.width = len(error_map.xs)
     response.height = len(error_map.ys)
     # array.array is what rclpy stores for numeric sequences: no per-element conversion.
-    response.max_position_error = _float_array(error_map.max_position_error)
-    response.max_orientation_error = _float_array(error_map.max_orientation_error)
+    response.max_position_error = float_array(error_map.max_position_error)
+    response.max_orientation_error = float_array(error_map.max_orientation_error)
     response.status = array.array("B", error_map.status.astype(np.uint8).tobytes())
     counts = summary["counts"]
     response.n_poses = summary["n_poses"]
@@ -175,7 +175,8 @@ def error_map_from_response(response: ComputeErrorMap.Response) -> ErrorMap:
     )
 
 
-def _float_array(values: np.ndarray) -> array.array:
+def float_array(values: np.ndarray) -> array.array:
+    """Flattened float64 ``array.array``, what rclpy stores for ``float64[]`` fields."""
     result = array.array("d")
     result.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
     return result

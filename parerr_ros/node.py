@@ -33,6 +33,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
@@ -71,6 +74,7 @@ PARAMETERS = {
         "WARN on /diagnostics above this orientation error [rad]; 0 = off",
     ),
     "diagnostics_period": (1.0, "period of the /diagnostics summary [s]"),
+    "map_frame_id": ("stage", "frame_id of the published error-map images"),
 }
 
 
@@ -110,6 +114,19 @@ class AccuracyNode(Node):
             self._on_batch_request,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
+        # Latched: RViz/Foxglove joining later still get the last map.
+        latched = QoSProfile(
+            depth=1,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            reliability=ReliabilityPolicy.RELIABLE,
+        )
+        self.map_publishers = {
+            name: (
+                self.create_publisher(Image, f"~/error_map/{name}_image", latched),
+                self.create_publisher(Float64MultiArray, f"~/error_map/{name}", latched),
+            )
+            for name in ("position", "orientation")
+        }
         self._map_worker = concurrent.futures.ProcessPoolExecutor(
             max_workers=1, mp_context=multiprocessing.get_context("spawn")
         )
@@ -296,6 +313,39 @@ class AccuracyNode(Node):
         error_map = future.result()
         conversions.fill_map_response(response, error_map)
         self.get_logger().info(f"error map done: {response.message}")
+        self._publish_map(error_map)
+
+    def _publish_map(self, error_map) -> None:
+        """Last map as colour images (north up) and raw row-major values, on latched topics."""
+        from .plotting import colour_image
+
+        stamp = self.get_clock().now().to_msg()
+        grids = {
+            "position": (error_map.max_position_error, "viridis", "m"),
+            "orientation": (error_map.max_orientation_error, "magma", "rad"),
+        }
+        for name, (grid, cmap, unit) in grids.items():
+            image_publisher, raw_publisher = self.map_publishers[name]
+            pixels = colour_image(grid, cmap)
+            image = Image(height=pixels.shape[0], width=pixels.shape[1], encoding="rgb8")
+            image.header.stamp = stamp
+            image.header.frame_id = self.settings["map_frame_id"]
+            image.step = 3 * pixels.shape[1]
+            image.data = pixels.tobytes()
+            image_publisher.publish(image)
+            raw = Float64MultiArray()
+            raw.layout.dim = [
+                MultiArrayDimension(
+                    label="rows: y [m] upward", size=grid.shape[0], stride=grid.size
+                ),
+                MultiArrayDimension(
+                    label=f"columns: x [m]; values [{unit}]",
+                    size=grid.shape[1],
+                    stride=grid.shape[1],
+                ),
+            ]
+            raw.data = conversions.float_array(grid)
+            raw_publisher.publish(raw)
 
     # ------------------------------------------------------------------ diagnostics
 

@@ -207,6 +207,40 @@ def test_map_service_matches_the_core_while_poses_keep_flowing(harness, prr):
     assert response.mean_orientation_error == pytest.approx(summary["orientation_error"]["mean"])
 
 
+def test_last_map_is_latched_for_late_subscribers(harness):
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import Float64MultiArray
+
+    request = ComputeErrorMap.Request(phi=0.0, resolution=0.01, method="corners")
+    response = harness.call(ComputeErrorMap, "/parerr/compute_error_map", request)
+    assert response.success
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    got = {}
+    for topic, kind in (
+        ("/parerr/error_map/position_image", Image),
+        ("/parerr/error_map/position", Float64MultiArray),
+        ("/parerr/error_map/orientation", Float64MultiArray),
+    ):
+        harness.tester.create_subscription(
+            kind, topic, lambda m, t=topic: got.setdefault(t, m), latched
+        )
+    wait_until(lambda: len(got) == 3)
+    image = got["/parerr/error_map/position_image"]
+    assert (image.height, image.width, image.encoding) == (response.height, response.width, "rgb8")
+    pixels = np.frombuffer(bytes(image.data), dtype=np.uint8).reshape(image.height, image.width, 3)
+    values = np.asarray(response.max_position_error).reshape(response.height, response.width)
+    # North up: image row 0 is the top (largest y) row of the grid; NaN nodes are black.
+    np.testing.assert_array_equal(pixels[::-1].sum(axis=2) == 0, np.isnan(values))
+    raw = got["/parerr/error_map/position"]
+    assert [d.size for d in raw.layout.dim] == [response.height, response.width]
+    np.testing.assert_array_equal(np.asarray(raw.data), np.asarray(response.max_position_error))
+    np.testing.assert_array_equal(
+        np.asarray(got["/parerr/error_map/orientation"].data),
+        np.asarray(response.max_orientation_error),
+    )
+
+
 def test_map_service_refuses_bad_requests(harness):
     for request, text in (
         (ComputeErrorMap.Request(phi=math.nan), "phi"),
