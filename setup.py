@@ -23,7 +23,7 @@ setup(
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
         ("share/" + package_name + "/config/robots", sorted(glob("config/robots/*.yaml"))),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "mcap"],
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "mcap", "matplotlib"],
     zip_safe=True,
     maintainer="parerr team",
     maintainer_email="parerr@example.com",
