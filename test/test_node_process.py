@@ -4,6 +4,7 @@ The log is opened with two independent readers (rosbags' AnyReader on the bare .
 mcap-ros2-support's decoder) and compared with what this test received over ROS.
 """
 
+import json
 import math
 import signal
 import subprocess
@@ -268,3 +269,61 @@ def test_existing_log_is_not_overwritten(tmp_path):
     _, stderr = process.communicate(timeout=30)
     assert process.returncode == 2 and "mcap_path" in stderr
     assert log.read_bytes() == b"precious"
+
+
+def test_call_map_and_replay_against_a_running_node(tmp_path, client, prr):
+    """`parerr call-map` saves what the service computed; `parerr replay` feeds a node a log."""
+    from parerr_ros.accuracy.errormap import compute_error_map
+    from parerr_ros.mcap_log import McapLogWriter
+
+    log = tmp_path / "recorded.mcap"
+    with McapLogWriter(log) as writer:
+        writer.add_metadata(
+            "parerr", {"robot": "paper-3prr", "method": "auto", "edge_points": "21"}
+        )
+        for index in range(50):
+            stamp_ns = 1_000_000_000 + index * 2_000_000  # recorded at 500 Hz
+            writer.write("/commanded_pose", stamped(index, (0.001 * index, 0.0, 0.0)), stamp_ns)
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3prr"))
+    try:
+        client.wait_connected(process)
+        parerr = Path(sys.executable).parent / "parerr"
+        out = tmp_path / "map"
+        called = subprocess.run(
+            [
+                str(parerr),
+                "call-map",
+                "--phi-deg",
+                "10",
+                "--resolution",
+                "0.02",
+                "--out",
+                str(out),
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert called.returncode == 0, called.stderr
+        replayed = subprocess.run(
+            [str(parerr), "replay", str(log), "--rate", "1"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert replayed.returncode == 0, replayed.stderr
+        assert "replayed 50 poses" in replayed.stdout
+        deadline = time.monotonic() + 20
+        while len(client.received) < 50 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+    assert sorted(client.received) == list(range(1, 51))
+    expected = compute_error_map(prr, math.radians(10), 0.02)
+    grids = np.load(out / "errors.npz")
+    np.testing.assert_array_equal(grids["max_position_error"], expected.max_position_error)
+    np.testing.assert_array_equal(grids["status"], expected.status)
+    summary = json.loads(called.stdout)
+    assert summary["counts"] == expected.summary()["counts"]
