@@ -20,17 +20,25 @@ over the box are computed by one of four methods:
     maximisation (:mod:`.exhaustive`). Slow; for verification.
 
 Poses that cannot be analysed get a status instead of an exception (see :class:`Status`).
+
+Speed: ``corners``, ``edges`` and ``auto`` run in a compiled per-pose kernel (:mod:`._kernels`,
+numba) on all cores when numba is installed, else in the vectorized numpy code of this module;
+both give the same results. ``PARERR_NO_NUMBA=1`` forces numpy, ``PARERR_THREADS=n`` limits the
+threads. :class:`SinglePoseEvaluator` is the low-latency path for one pose at a time.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
 
-from . import kinematics
+from . import _kernels, kinematics
 from .box import box_corners, box_edge_interiors
 from .design import METHODS, RobotDesign
 
@@ -106,42 +114,28 @@ class PoseErrors:
     def method_description(self, index: int) -> str:
         """Which method gave each value and, for ``auto``, why, e.g.
         ``auto: position=corners; orientation=edges (parallel wrenches 1-2)``."""
-        if self.status[index] != Status.OK:
-            return self.method
-        pos = MethodUsed(self.position_method[index]).name.lower()
-        ori = MethodUsed(self.orientation_method[index]).name.lower()
-        if self.method != "auto":
-            return (
-                self.method if pos == ori else f"{self.method}: position={pos}; orientation={ori}"
-            )
-        pos_reasons = self.position_reasons(index)
-        ori_reasons = self.orientation_reasons(index)
-        pos_text = f"{pos} ({', '.join(pos_reasons)})" if pos_reasons else pos
-        ori_text = f"{ori} ({', '.join(ori_reasons)})" if ori_reasons else ori
-        return f"auto: position={pos_text}; orientation={ori_text}"
+        return _method_description(
+            self.method,
+            int(self.status[index]),
+            int(self.position_method[index]),
+            int(self.orientation_method[index]),
+            self.wrenches_meet_centre[index],
+            self.direction_variation[index],
+            self.parallel_wrenches[index],
+            self.direction_threshold,
+        )
 
     def position_reasons(self, index: int) -> list[str]:
         """Conditions of section III.B that fired at this pose."""
-        reasons = [
-            f"wrenches {i + 1}-{j + 1} meet at platform centre"
-            for p, (i, j, _) in enumerate(LEG_PAIRS)
-            if self.wrenches_meet_centre[index, p]
-        ]
-        for k in range(3):
-            variation = self.direction_variation[index, k]
-            if variation > self.direction_threshold:
-                reasons.append(
-                    f"direction of dX/dq{k + 1} varies {math.degrees(variation):.3g} deg"
-                )
-        return reasons
+        return _position_reasons(
+            self.wrenches_meet_centre[index],
+            self.direction_variation[index],
+            self.direction_threshold,
+        )
 
     def orientation_reasons(self, index: int) -> list[str]:
         """Conditions of section III.A that fired at this pose."""
-        return [
-            f"parallel wrenches {i + 1}-{j + 1}"
-            for p, (i, j, _) in enumerate(LEG_PAIRS)
-            if self.parallel_wrenches[index, p]
-        ]
+        return _orientation_reasons(self.parallel_wrenches[index])
 
     def record(self, index: int) -> dict:
         """One pose as a JSON-ready dict (SI units)."""
@@ -172,6 +166,40 @@ class PoseErrors:
         }
 
 
+def _method_description(
+    method, status, position_method, orientation_method, meet, variation, parallel, threshold
+) -> str:
+    if status != Status.OK:
+        return method
+    pos = MethodUsed(position_method).name.lower()
+    ori = MethodUsed(orientation_method).name.lower()
+    if method != "auto":
+        return method if pos == ori else f"{method}: position={pos}; orientation={ori}"
+    pos_reasons = _position_reasons(meet, variation, threshold)
+    ori_reasons = _orientation_reasons(parallel)
+    pos_text = f"{pos} ({', '.join(pos_reasons)})" if pos_reasons else pos
+    ori_text = f"{ori} ({', '.join(ori_reasons)})" if ori_reasons else ori
+    return f"auto: position={pos_text}; orientation={ori_text}"
+
+
+def _position_reasons(meet, variation, threshold) -> list[str]:
+    reasons = [
+        f"wrenches {i + 1}-{j + 1} meet at platform centre"
+        for p, (i, j, _) in enumerate(LEG_PAIRS)
+        if meet[p]
+    ]
+    for k in range(3):
+        if variation[k] > threshold:
+            reasons.append(f"direction of dX/dq{k + 1} varies {math.degrees(variation[k]):.3g} deg")
+    return reasons
+
+
+def _orientation_reasons(parallel) -> list[str]:
+    return [
+        f"parallel wrenches {i + 1}-{j + 1}" for p, (i, j, _) in enumerate(LEG_PAIRS) if parallel[p]
+    ]
+
+
 def local_max_errors(
     design: RobotDesign,
     poses: np.ndarray,
@@ -197,13 +225,27 @@ def local_max_errors(
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ValueError(f"poses must have shape (N, 3) (got {poses.shape})")
+    if compiled_kernel_used(method):
+        return _local_max_errors_compiled(design, poses, method, edge_points)
+    return _local_max_errors_numpy(design, poses, method, edge_points)
+
+
+def compiled_kernel_used(method: str) -> bool:
+    """True when ``method`` runs in the compiled kernel (numba present and not disabled)."""
+    return _kernels.AVAILABLE and method in _kernels.METHOD_CODES
+
+
+def _local_max_errors_numpy(
+    design: RobotDesign, poses: np.ndarray, method: str, edge_points: int
+) -> PoseErrors:
+    """The vectorized numpy implementation (every method); poses already validated."""
     count = len(poses)
     result = _empty_result(poses, method, edge_points, design)
     status, details = result.status, result.details
 
     finite = np.all(np.isfinite(poses), axis=1)
     for index in np.flatnonzero(~finite):
-        status[index], details[int(index)] = Status.INVALID, "pose has a NaN or infinite value"
+        status[index], details[int(index)] = Status.INVALID, INVALID_TEXT
 
     q0 = np.full((count, 3), np.nan)
     q0[finite] = kinematics.inverse_kinematics(design, poses[finite])
@@ -242,25 +284,51 @@ def _empty_result(
     )
 
 
+INVALID_TEXT = "pose has a NaN or infinite value"
+CORNER_NO_CONVERGENCE_TEXT = "direct kinematics did not converge at a box corner"
+EDGE_NO_CONVERGENCE_TEXT = "direct kinematics did not converge at a box edge or interior point"
+
+
+def _unreachable_text(design: RobotDesign, leg_index: int, value: float) -> str:
+    """Detail of an UNREACHABLE pose: leg cannot reach (value NaN) or joint box off limits."""
+    if np.isnan(value):
+        return f"leg {leg_index + 1} cannot reach the pose"
+    low, high = design.legs[leg_index].joint_limits
+    eps = design.eps[leg_index]
+    return (
+        f"joint {leg_index + 1} range [{value - eps:.6g}, {value + eps:.6g}] "
+        f"leaves its limits [{low:.6g}, {high:.6g}]"
+    )
+
+
+def _singular_text(which: int, flip: bool, value: float, threshold: float) -> str:
+    """Detail of a SINGULAR pose; which = 2 (Type 2) or 1 (Type 1)."""
+    if which == 2:
+        reason = (
+            "det A changes sign in the box"
+            if flip
+            else f"Type 2 measure {value:.3g} below {threshold:g}"
+        )
+        return f"near a Type 2 singularity: {reason}"
+    reason = (
+        "a leg Jacobian entry changes sign"
+        if flip
+        else f"Type 1 measure {value:.3g} below {threshold:g}"
+    )
+    return f"near a Type 1 singularity: {reason}"
+
+
 def _flag_unreachable(design, q0, finite, status, details) -> None:
-    """Mark poses a leg cannot reach, or whose joint box leaves the joint limits."""
+    """Mark poses a leg cannot reach, or whose joint box leaves the joint limits.
+
+    The first leg (in order) that cannot reach or leaves its limits gives the detail.
+    """
     within = kinematics.joints_within_limits(design, np.nan_to_num(q0), design.eps)
-    for index in np.flatnonzero(finite):
-        for leg_index, leg in enumerate(design.legs):
-            value = q0[index, leg_index]
-            if np.isnan(value):
-                status[index] = Status.UNREACHABLE
-                details[int(index)] = f"leg {leg_index + 1} cannot reach the pose"
-                break
-            if not within[index, leg_index]:
-                low, high = leg.joint_limits
-                eps = design.eps[leg_index]
-                status[index] = Status.UNREACHABLE
-                details[int(index)] = (
-                    f"joint {leg_index + 1} range [{value - eps:.6g}, {value + eps:.6g}] "
-                    f"leaves its limits [{low:.6g}, {high:.6g}]"
-                )
-                break
+    bad = np.isnan(q0) | ~within
+    for index in np.flatnonzero(finite & bad.any(axis=1)):
+        leg_index = int(np.argmax(bad[index]))
+        status[index] = Status.UNREACHABLE
+        details[int(index)] = _unreachable_text(design, leg_index, q0[index, leg_index])
 
 
 @dataclass
@@ -348,29 +416,25 @@ def _analyse_chunk(design, nominal, q0, indices, method, edge_points, result: Po
         type1_flip = np.any(np.sign(type1) != np.sign(type1_nominal)[:, None, :], axis=(1, 2))
     result.min_type2_measure[indices] = min_type2
 
-    ok = np.ones(len(nominal), dtype=bool)
-    for local, index in enumerate(indices):
-        index = int(index)
-        if min_type2[local] < thresholds.type2_threshold or type2_flip[local]:
-            reason = (
-                "det A changes sign in the box"
-                if type2_flip[local]
-                else (f"Type 2 measure {min_type2[local]:.3g} below {thresholds.type2_threshold:g}")
+    near_type2 = (min_type2 < thresholds.type2_threshold) | type2_flip
+    near_type1 = ~near_type2 & ((min_type1 < thresholds.type1_threshold) | type1_flip)
+    corner_failed = ~near_type2 & ~near_type1 & ~box.converged.all(axis=1)
+    ok = ~(near_type2 | near_type1 | corner_failed)
+    for local in np.flatnonzero(~ok):
+        index = int(indices[local])
+        if near_type2[local]:
+            status[index] = Status.SINGULAR
+            details[index] = _singular_text(
+                2, type2_flip[local], min_type2[local], thresholds.type2_threshold
             )
-            status[index], details[index] = Status.SINGULAR, f"near a Type 2 singularity: {reason}"
-        elif min_type1[local] < thresholds.type1_threshold or type1_flip[local]:
-            reason = (
-                "a leg Jacobian entry changes sign"
-                if type1_flip[local]
-                else (f"Type 1 measure {min_type1[local]:.3g} below {thresholds.type1_threshold:g}")
+        elif near_type1[local]:
+            status[index] = Status.SINGULAR
+            details[index] = _singular_text(
+                1, type1_flip[local], min_type1[local], thresholds.type1_threshold
             )
-            status[index], details[index] = Status.SINGULAR, f"near a Type 1 singularity: {reason}"
-        elif not box.converged[local].all():
-            status[index] = Status.NO_CONVERGENCE
-            details[index] = "direct kinematics did not converge at a box corner"
         else:
-            continue
-        ok[local] = False
+            status[index] = Status.NO_CONVERGENCE
+            details[index] = CORNER_NO_CONVERGENCE_TEXT
 
     if not ok.any():
         return
@@ -451,7 +515,7 @@ def _analyse_chunk(design, nominal, q0, indices, method, edge_points, result: Po
     for local in np.flatnonzero(edge_failed):
         index = int(indices[local])
         status[index] = Status.NO_CONVERGENCE
-        details[index] = "direct kinematics did not converge at a box edge or interior point"
+        details[index] = EDGE_NO_CONVERGENCE_TEXT
         _clear(result, index)
 
 
@@ -507,3 +571,322 @@ def _record_conditions(
         cross = start[..., 0] * end[..., 1] - start[..., 1] * end[..., 0]
         dot = np.einsum("...i,...i->...", start, end)
         result.direction_variation[indices, k] = np.abs(np.arctan2(cross, dot)).max(axis=1)
+
+
+# ------------------------------------------------------------------ compiled path
+
+#: Poses per task when a call is split over threads (small enough to balance the load of
+#: ``auto``, where edge poses cluster in the workspace; large enough to amortise a task).
+THREAD_BLOCK_POSES = 512
+
+
+def _thread_count() -> int:
+    text = os.environ.get("PARERR_THREADS", "").strip()
+    if text:
+        try:
+            return max(1, int(text))
+        except ValueError:
+            pass
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+_executor: ThreadPoolExecutor | None = None
+_executor_lock = threading.Lock()
+
+
+def _get_executor(threads: int) -> ThreadPoolExecutor:
+    global _executor
+    with _executor_lock:
+        if _executor is None or _executor._max_workers != threads:
+            _executor = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="parerr")
+        return _executor
+
+
+def _edge_interiors(method: str, edge_points: int) -> np.ndarray:
+    if method == "corners":
+        return np.zeros((0, 3))
+    return np.ascontiguousarray(box_edge_interiors(edge_points))
+
+
+def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
+    """Kernel outputs (fout, iout) for poses (N, 3), split over threads when worth it."""
+    count = len(poses)
+    fout = np.empty((count, _kernels.N_FLOAT_OUT))
+    iout = np.empty((count, _kernels.N_INT_OUT), dtype=np.uint8)
+    threads = _thread_count()
+    if threads == 1 or count < 2 * THREAD_BLOCK_POSES:
+        stats = np.zeros(4, dtype=np.int64)
+        _kernels.analyse_poses(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
+        _add_newton_stats(stats)
+        return fout, iout
+    block = max(THREAD_BLOCK_POSES, -(-count // (8 * threads)))
+
+    def work(start):
+        rows = slice(start, start + block)
+        stats = np.zeros(4, dtype=np.int64)
+        _kernels.analyse_poses(
+            prm, kinds, poses[rows], method_code, interior, n_inner, fout[rows], iout[rows], stats
+        )
+        return stats
+
+    # list() re-raises any exception of a task.
+    _add_newton_stats(sum(_get_executor(threads).map(work, range(0, count, block))))
+    return fout, iout
+
+
+#: Newton steps and solves of the compiled kernel so far in this process, at corners and at
+#: edge points: [corner steps, corner solves, edge steps, edge solves] (diagnostics/benchmark).
+NEWTON_STATS = np.zeros(4, dtype=np.int64)
+
+
+def _add_newton_stats(stats: np.ndarray) -> None:
+    with _executor_lock:
+        NEWTON_STATS[:] += stats
+
+
+def _local_max_errors_compiled(
+    design: RobotDesign, poses: np.ndarray, method: str, edge_points: int
+) -> PoseErrors:
+    prm, kinds = _kernels.pack_design(design)
+    interior = _edge_interiors(method, edge_points)
+    poses = np.ascontiguousarray(poses)
+    fout, iout = _run_kernel(
+        prm, kinds, poses, _kernels.METHOD_CODES[method], interior, max(0, edge_points - 2)
+    )
+    return _result_from_kernel(design, poses, method, edge_points, fout, iout)
+
+
+def _detail_from_kernel(design: RobotDesign, reason: int, leg: int, value: float, q0) -> str:
+    k = _kernels
+    thresholds = design.analysis
+    if reason == k.R_INVALID:
+        return INVALID_TEXT
+    if reason in (k.R_LEG_CANNOT_REACH, k.R_JOINT_LIMITS):
+        return _unreachable_text(design, leg, q0[leg])
+    if reason in (k.R_TYPE2_FLIP, k.R_TYPE2_MEASURE):
+        return _singular_text(2, reason == k.R_TYPE2_FLIP, value, thresholds.type2_threshold)
+    if reason in (k.R_TYPE1_FLIP, k.R_TYPE1_MEASURE):
+        return _singular_text(1, reason == k.R_TYPE1_FLIP, value, thresholds.type1_threshold)
+    if reason == k.R_CORNER_NO_CONVERGENCE:
+        return CORNER_NO_CONVERGENCE_TEXT
+    return EDGE_NO_CONVERGENCE_TEXT
+
+
+def _result_from_kernel(design, poses, method, edge_points, fout, iout) -> PoseErrors:
+    k = _kernels
+    status = np.ascontiguousarray(iout[:, k.I_STATUS])
+    details: dict[int, str] = {}
+    for index in np.flatnonzero(iout[:, k.I_REASON]):
+        details[int(index)] = _detail_from_kernel(
+            design,
+            int(iout[index, k.I_REASON]),
+            int(iout[index, k.I_REASON_LEG]),
+            float(fout[index, k.F_REASON_VALUE]),
+            fout[index, k.F_Q0 : k.F_Q0 + 3],
+        )
+    return PoseErrors(
+        poses=poses,
+        status=status,
+        details=details,
+        nominal_joints=fout[:, k.F_Q0 : k.F_Q0 + 3].copy(),
+        max_position_error=fout[:, k.F_MAXPOS].copy(),
+        max_orientation_error=fout[:, k.F_MAXORI].copy(),
+        position_worst_joint_errors=fout[:, k.F_POSDQ : k.F_POSDQ + 3].copy(),
+        orientation_worst_joint_errors=fout[:, k.F_ORIDQ : k.F_ORIDQ + 3].copy(),
+        position_method=iout[:, k.I_POSMETHOD].copy(),
+        orientation_method=iout[:, k.I_ORIMETHOD].copy(),
+        parallel_wrenches=iout[:, k.I_PARALLEL : k.I_PARALLEL + 3].astype(bool),
+        wrenches_meet_centre=iout[:, k.I_MEET : k.I_MEET + 3].astype(bool),
+        direction_variation=fout[:, k.F_DIRVAR : k.F_DIRVAR + 3].copy(),
+        min_type2_measure=fout[:, k.F_MINT2].copy(),
+        method=method,
+        edge_points=edge_points,
+        direction_threshold=design.analysis.direction_threshold,
+    )
+
+
+# ------------------------------------------------------------------ one pose at a time
+
+
+def _number(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+@dataclass(frozen=True)
+class PoseResult:
+    """Results for one pose (SI units), as returned by :meth:`SinglePoseEvaluator.evaluate`.
+
+    The fields mirror :meth:`PoseErrors.record`: NaN (not None) marks a missing value here;
+    :meth:`record` gives the JSON-ready dict, identical to ``PoseErrors.record(0)``.
+    """
+
+    x: float
+    y: float
+    phi: float
+    status: Status
+    status_detail: str
+    method: str  # description, as PoseErrors.method_description
+    position_method: MethodUsed
+    orientation_method: MethodUsed
+    max_position_error: float  # [m], NaN unless OK
+    max_orientation_error: float  # [rad], NaN unless OK
+    nominal_joints: tuple[float, float, float]
+    position_worst_joint_errors: tuple[float, float, float]
+    orientation_worst_joint_errors: tuple[float, float, float]
+    min_singularity_measure: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status == Status.OK
+
+    def record(self) -> dict:
+        """JSON-ready dict, equal to ``PoseErrors.record(0)`` for the same pose."""
+        return {
+            "x": _number(self.x),
+            "y": _number(self.y),
+            "phi": _number(self.phi),
+            "status": self.status.name.lower(),
+            "status_detail": self.status_detail,
+            "method": self.method,
+            "position_method": self.position_method.name.lower(),
+            "orientation_method": self.orientation_method.name.lower(),
+            "max_position_error": _number(self.max_position_error),
+            "max_orientation_error": _number(self.max_orientation_error),
+            "nominal_joints": [_number(v) for v in self.nominal_joints],
+            "position_worst_joint_errors": [_number(v) for v in self.position_worst_joint_errors],
+            "orientation_worst_joint_errors": [
+                _number(v) for v in self.orientation_worst_joint_errors
+            ],
+            "min_singularity_measure": _number(self.min_singularity_measure),
+        }
+
+    @classmethod
+    def from_pose_errors(cls, result: PoseErrors, index: int = 0) -> PoseResult:
+        """The ``index``-th pose of a :class:`PoseErrors`."""
+        x, y, phi = (float(v) for v in result.poses[index])
+        return cls(
+            x=x,
+            y=y,
+            phi=phi,
+            status=Status(int(result.status[index])),
+            status_detail=result.details.get(index, ""),
+            method=result.method_description(index),
+            position_method=MethodUsed(int(result.position_method[index])),
+            orientation_method=MethodUsed(int(result.orientation_method[index])),
+            max_position_error=float(result.max_position_error[index]),
+            max_orientation_error=float(result.max_orientation_error[index]),
+            nominal_joints=tuple(float(v) for v in result.nominal_joints[index]),
+            position_worst_joint_errors=tuple(
+                float(v) for v in result.position_worst_joint_errors[index]
+            ),
+            orientation_worst_joint_errors=tuple(
+                float(v) for v in result.orientation_worst_joint_errors[index]
+            ),
+            min_singularity_measure=float(result.min_type2_measure[index]),
+        )
+
+
+class SinglePoseEvaluator:
+    """Low-latency analysis of one pose at a time, for a fixed design and method.
+
+    ``evaluate(x, y, phi)`` gives the same numbers, status, detail and method description as
+    ``local_max_errors(design, [[x, y, phi]], method, edge_points).record(0)``, in a few tens
+    of microseconds with the compiled kernel (about a millisecond on the numpy fallback, and
+    always for ``exhaustive``). Construction validates the arguments and, unless
+    ``warm_up=False``, runs one pose so that compiling or loading the cached kernel (seconds the
+    very first time, well under a second from the on-disk cache) happens here and not in the
+    first real call. ``evaluate`` is thread-safe (it keeps no per-call state).
+
+    Raises:
+        ValueError: unknown method or edge_points < 2 (as :func:`local_max_errors`).
+    """
+
+    def __init__(
+        self,
+        design: RobotDesign,
+        method: str | None = None,
+        edge_points: int | None = None,
+        *,
+        warm_up: bool = True,
+    ):
+        method = method or design.analysis.method
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
+        edge_points = edge_points or design.analysis.edge_points
+        if edge_points < 2:
+            raise ValueError(f"edge_points must be >= 2 (got {edge_points})")
+        self.design = design
+        self.method = method
+        self.edge_points = edge_points
+        #: True when evaluate() runs the compiled kernel.
+        self.compiled = compiled_kernel_used(method)
+        if self.compiled:
+            self._prm, self._kinds = _kernels.pack_design(design)
+            self._interior = _edge_interiors(method, edge_points)
+            self._n_inner = max(0, edge_points - 2)
+            self._method_code = _kernels.METHOD_CODES[method]
+        self._threshold = design.analysis.direction_threshold
+        if warm_up:
+            centre = np.mean(design.workspace.bounds(), axis=0)
+            self.evaluate(float(centre[0]), float(centre[1]), 0.0)
+
+    def evaluate(self, x: float, y: float, phi: float) -> PoseResult:
+        """Local maximum errors at the nominal pose (x [m], y [m], phi [rad])."""
+        if not self.compiled:
+            result = _local_max_errors_numpy(
+                self.design, np.array([[x, y, phi]], dtype=float), self.method, self.edge_points
+            )
+            return PoseResult.from_pose_errors(result, 0)
+        k = _kernels
+        fout = np.empty((1, k.N_FLOAT_OUT))
+        iout = np.empty((1, k.N_INT_OUT), dtype=np.uint8)
+        k.analyse_poses(
+            self._prm,
+            self._kinds,
+            np.array([[x, y, phi]], dtype=float),
+            self._method_code,
+            self._interior,
+            self._n_inner,
+            fout,
+            iout,
+            np.zeros(4, dtype=np.int64),
+        )
+        f = fout[0].tolist()
+        i = iout[0].tolist()
+        status = Status(i[k.I_STATUS])
+        detail = ""
+        if i[k.I_REASON]:
+            detail = _detail_from_kernel(
+                self.design, i[k.I_REASON], i[k.I_REASON_LEG], f[k.F_REASON_VALUE], f[0:3]
+            )
+        position_method = MethodUsed(i[k.I_POSMETHOD])
+        orientation_method = MethodUsed(i[k.I_ORIMETHOD])
+        description = _method_description(
+            self.method,
+            status,
+            position_method,
+            orientation_method,
+            i[k.I_MEET : k.I_MEET + 3],
+            f[k.F_DIRVAR : k.F_DIRVAR + 3],
+            i[k.I_PARALLEL : k.I_PARALLEL + 3],
+            self._threshold,
+        )
+        return PoseResult(
+            x=float(x),
+            y=float(y),
+            phi=float(phi),
+            status=status,
+            status_detail=detail,
+            method=description,
+            position_method=position_method,
+            orientation_method=orientation_method,
+            max_position_error=f[k.F_MAXPOS],
+            max_orientation_error=f[k.F_MAXORI],
+            nominal_joints=tuple(f[k.F_Q0 : k.F_Q0 + 3]),
+            position_worst_joint_errors=tuple(f[k.F_POSDQ : k.F_POSDQ + 3]),
+            orientation_worst_joint_errors=tuple(f[k.F_ORIDQ : k.F_ORIDQ + 3]),
+            min_singularity_measure=f[k.F_MINT2],
+        )

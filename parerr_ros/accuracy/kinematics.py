@@ -149,23 +149,36 @@ def direct_kinematics_newton(
 
 
 def _newton(design, q, start, tolerance, max_iterations):
-    poses = np.array(start, dtype=float, copy=True)
-    active = np.ones(poses.shape[:-1], dtype=bool)
+    # Each element stops on its own: later iterations only touch the elements still moving
+    # (a few stragglers near the 1e-15 rounding floor must not keep the whole batch busy).
+    start = np.asarray(start, dtype=float)
+    shape = start.shape
+    poses = np.array(start, dtype=float, copy=True).reshape(-1, 3)
+    q_all = np.broadcast_to(np.asarray(q, dtype=float), shape).reshape(-1, 3)
     scale = design.platform_scale
+    active = None  # None: all elements
     for _ in range(max_iterations):
-        residual, a_matrix, _ = constraint_jacobians(design, poses, q)
+        if active is None:
+            current, q_current = poses, q_all
+        else:
+            current, q_current = poses[active], q_all[active]
+        residual, a_matrix, _ = constraint_jacobians(design, current, q_current)
         step = solve3(a_matrix, residual)
-        step = np.where(active[..., None], step, 0.0)
-        poses -= step
+        current = current - step
+        if active is None:
+            poses = current
+        else:
+            poses[active] = current
         size = np.abs(step[..., :2]).max(axis=-1) + scale * np.abs(step[..., 2])
-        active &= ~(size <= tolerance)
-        if not active.any():
+        moving = ~(size <= tolerance)
+        active = np.flatnonzero(moving) if active is None else active[moving]
+        if not active.size:
             break
-    residual = closure_residual(design, poses, q)
+    residual = closure_residual(design, poses, q_all)
     converged = np.all(np.isfinite(poses), axis=-1) & (
         np.abs(residual).max(axis=-1) <= 1e-12 * max(scale, 1.0) ** 2
     )
-    return poses, converged
+    return poses.reshape(shape), converged.reshape(shape[:-1])
 
 
 def rpr_closed_form_solutions(design: RobotDesign, q: np.ndarray) -> np.ndarray:
