@@ -200,6 +200,25 @@ def test_threads_give_identical_results(monkeypatch, prr):
         np.testing.assert_array_equal(getattr(one, name), getattr(three, name))
 
 
+@needs_numba
+def test_threads_work_in_a_forked_child(prr):
+    """A forked child (multiprocessing workers) gets its own thread pool."""
+    poses = _grid_poses(prr, 0.0, 0.005)
+    assert len(poses) > 4 * analysis.THREAD_BLOCK_POSES
+    expected = local_max_errors(prr, poses, "corners").max_position_error
+    reader, writer = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child: exit without running pytest's teardown
+        try:
+            values = local_max_errors(prr, poses, "corners").max_position_error
+            os.write(writer, b"1" if np.array_equal(values, expected, equal_nan=True) else b"0")
+        finally:
+            os._exit(0)
+    os.close(writer)
+    _, status = os.waitpid(pid, 0)
+    assert os.read(reader, 1) == b"1" and status == 0
+
+
 @pytest.mark.parametrize("compiled", [True, False])
 def test_single_pose_evaluator_gives_the_record_of_local_max_errors(paper_design, compiled):
     if compiled and not _kernels.AVAILABLE:

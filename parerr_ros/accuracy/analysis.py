@@ -29,6 +29,7 @@ threads. :class:`SinglePoseEvaluator` is the low-latency path for one pose at a 
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import threading
@@ -594,21 +595,50 @@ def _thread_count() -> int:
 
 
 _executor: ThreadPoolExecutor | None = None
+_executor_key: tuple[int, int] | None = None  # (process id, threads)
 _executor_lock = threading.Lock()
 
 
 def _get_executor(threads: int) -> ThreadPoolExecutor:
-    global _executor
+    """The shared pool; a new one after a fork (a forked child has none of the threads)."""
+    global _executor, _executor_key
     with _executor_lock:
-        if _executor is None or _executor._max_workers != threads:
+        key = (os.getpid(), threads)
+        if _executor is None or _executor_key != key:
+            if _executor is not None and _executor_key[0] == key[0]:
+                _executor.shutdown(wait=False)
             _executor = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="parerr")
+            _executor_key = key
         return _executor
 
 
+_NO_POINTS = np.zeros((0, 3))
+
+
 def _edge_interiors(method: str, edge_points: int) -> np.ndarray:
+    """Interior edge points for the kernel (cached; the kernel only reads them)."""
     if method == "corners":
-        return np.zeros((0, 3))
+        return _NO_POINTS
+    return _cached_edge_interiors(edge_points)
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_edge_interiors(edge_points: int) -> np.ndarray:
     return np.ascontiguousarray(box_edge_interiors(edge_points))
+
+
+_packed: dict[int, tuple[RobotDesign, np.ndarray, np.ndarray]] = {}
+
+
+def _pack(design: RobotDesign) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel parameters of a design, cached per design object (designs are frozen)."""
+    entry = _packed.get(id(design))
+    if entry is None or entry[0] is not design:
+        if len(_packed) >= 32:
+            _packed.clear()
+        entry = (design, *_kernels.pack_design(design))
+        _packed[id(design)] = entry
+    return entry[1], entry[2]
 
 
 def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
@@ -650,7 +680,7 @@ def _add_newton_stats(stats: np.ndarray) -> None:
 def _local_max_errors_compiled(
     design: RobotDesign, poses: np.ndarray, method: str, edge_points: int
 ) -> PoseErrors:
-    prm, kinds = _kernels.pack_design(design)
+    prm, kinds = _pack(design)
     interior = _edge_interiors(method, edge_points)
     poses = np.ascontiguousarray(poses)
     fout, iout = _run_kernel(
