@@ -16,8 +16,8 @@ from geometry_msgs.msg import PoseStamped
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap
 
-from .accuracy import PoseErrors, RobotDesign, Status, local_max_errors
-from .accuracy.analysis import MethodUsed
+from .accuracy import PoseErrors, Status
+from .accuracy.analysis import MethodUsed, PoseResult, SinglePoseEvaluator
 from .accuracy.errormap import OUTSIDE, ErrorMap
 
 #: Largest deviation of a commanded quaternion from a pure rotation about z that is accepted.
@@ -46,9 +46,7 @@ def wrap_angle(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
-def pose_error_from_message(
-    design: RobotDesign, message, method: str, edge_points: int
-) -> PoseError:
+def pose_error_from_message(evaluator: SinglePoseEvaluator, message) -> PoseError:
     """The ``PoseError`` of one commanded ``PoseStamped`` or ``Pose2D`` (header not set).
 
     This is the node's whole compute path, shared with ``parerr replay --verify``.
@@ -61,12 +59,28 @@ def pose_error_from_message(
     else:
         x, y, phi, reason = message.x, message.y, message.theta, ""
     if reason:
-        result = invalid_pose_error(x, y, phi, reason, method)
+        result = invalid_pose_error(x, y, phi, reason, evaluator.method)
     else:
-        errors = local_max_errors(design, [[x, y, phi]], method, edge_points)
-        result = fill_pose_error(PoseError(), errors)
+        result = fill_pose_result(PoseError(), evaluator.evaluate(x, y, phi))
     result.computation_time = time.perf_counter() - started
     return result
+
+
+def fill_pose_result(message: PoseError, result: PoseResult) -> PoseError:
+    """Copy a single-pose result into a ``PoseError`` (header left to the caller)."""
+    message.x, message.y, message.phi = result.x, result.y, result.phi
+    message.max_position_error = result.max_position_error
+    message.max_orientation_error = result.max_orientation_error
+    message.status = int(result.status)
+    message.status_detail = result.status_detail
+    message.method = result.method
+    message.position_method = result.position_method.name.lower()
+    message.orientation_method = result.orientation_method.name.lower()
+    message.nominal_joints = list(result.nominal_joints)
+    message.position_worst_joint_errors = list(result.position_worst_joint_errors)
+    message.orientation_worst_joint_errors = list(result.orientation_worst_joint_errors)
+    message.min_singularity_measure = result.min_singularity_measure
+    return message
 
 
 def fill_pose_error(message: PoseError, result: PoseErrors, index: int = 0) -> PoseError:

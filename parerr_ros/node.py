@@ -42,6 +42,7 @@ from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 
 from . import conversions
 from .accuracy import METHODS, DesignError, RobotDesign, load_design, local_max_errors
+from .accuracy.analysis import SinglePoseEvaluator
 from .accuracy.errormap import compute_error_map
 from .accuracy.workspace import grid_shape
 
@@ -87,6 +88,10 @@ class AccuracyNode(Node):
             self.declare_parameter(name, default, _descriptor(text))
         self.settings = self._read_settings()
         self.design: RobotDesign = self.settings["design"]
+        # Built (and its compiled kernel loaded) before the first pose arrives.
+        self.evaluator = SinglePoseEvaluator(
+            self.design, self.settings["method"], self.settings["edge_points"]
+        )
         self._log = None
         self._log_lock = threading.Lock()
         if self.settings["mcap_path"]:
@@ -232,9 +237,7 @@ class AccuracyNode(Node):
 
     def compute_pose_error(self, message) -> PoseError:
         """The ``PoseError`` of one commanded pose (header not set)."""
-        return conversions.pose_error_from_message(
-            self.design, message, self.settings["method"], self.settings["edge_points"]
-        )
+        return conversions.pose_error_from_message(self.evaluator, message)
 
     def _on_batch_request(self, request, response):
         lengths = {len(request.x), len(request.y), len(request.phi)}

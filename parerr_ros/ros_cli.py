@@ -196,7 +196,11 @@ def _republish(args, info: dict, topic: str) -> int:
         deadline = time.monotonic() + args.wait
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
-        if publisher.get_subscription_count() == 0:
+        if publisher.get_subscription_count() > 0:
+            # Matching completes on the subscriber's side a little later; what is published
+            # before that is lost by a volatile reader.
+            time.sleep(0.5)
+        else:
             print(
                 f"parerr: no subscriber on {target} after {args.wait} s; replaying anyway",
                 file=sys.stderr,
@@ -226,6 +230,7 @@ def _republish(args, info: dict, topic: str) -> int:
 
 def _verify(args, info: dict, topic: str) -> int:
     from .accuracy import load_design
+    from .accuracy.analysis import SinglePoseEvaluator
     from .conversions import pose_error_from_message
     from .mcap_log import iter_messages
 
@@ -236,7 +241,7 @@ def _verify(args, info: dict, topic: str) -> int:
     if robot is None:
         print("parerr: the log records no design; pass --robot", file=sys.stderr)
         return 2
-    design = load_design(robot)
+    evaluator = SinglePoseEvaluator(load_design(robot), method, edge_points)
     error_topics = [t["topic"] for t in info["topics"] if t["type"] == POSE_ERROR_TYPE]
     poses, logged = [], []
     for message_topic, _, _, _, message in iter_messages(args.log, topics=[topic, *error_topics]):
@@ -249,7 +254,7 @@ def _verify(args, info: dict, topic: str) -> int:
         )
     differences = 0
     for index, (pose, old) in enumerate(zip(poses, logged, strict=False)):
-        new = pose_error_from_message(design, pose, method, edge_points)
+        new = pose_error_from_message(evaluator, pose)
         problem = _difference(old, new, args.tolerance)
         if problem:
             differences += 1
