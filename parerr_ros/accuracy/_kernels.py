@@ -772,31 +772,26 @@ def _analyse_one(
                 for k in range(3):
                     prev_w2[k] = prev_w[k]
                 prev_w[0], prev_w[1], prev_w[2] = w0, w1, w2
-                x, y, p, ok, steps = _newton(
-                    prm,
-                    kinds,
-                    q,
-                    sq,
-                    cq,
-                    prev_pose[0] - c0,
-                    prev_pose[1] - c1,
-                    prev_pose[2] - c2,
-                    p0,
-                    sin_p,
-                    cos_p,
-                    F,
-                    A,
-                    B,
-                )
-                stats[2] += steps
-                stats[3] += 1
                 # Same assembly-mode test as at the corners: against the nominal prediction.
                 px = x0 + (J0[0] * dq[0] + J0[1] * dq[1] + J0[2] * dq[2])
                 py = y0 + (J0[3] * dq[0] + J0[4] * dq[1] + J0[5] * dq[2])
                 pp = p0 + (J0[6] * dq[0] + J0[7] * dq[1] + J0[8] * dq[2])
                 first_order = _pose_distance(scale, px, py, pp, x0, y0, p0)
-                deviation = _pose_distance(scale, x, y, p, px, py, pp)
-                if not (ok and deviation <= 0.5 * first_order + 1e-12):
+                sx, sy, sp = prev_pose[0] - c0, prev_pose[1] - c1, prev_pose[2] - c2
+                accepted = False
+                for _ in range(2):  # one call site: _newton is inlined
+                    x, y, p, ok, steps = _newton(
+                        prm, kinds, q, sq, cq, sx, sy, sp, p0, sin_p, cos_p, F, A, B
+                    )
+                    stats[2] += steps
+                    stats[3] += 1
+                    deviation = _pose_distance(scale, x, y, p, px, py, pp)
+                    accepted = ok and deviation <= 0.5 * first_order + 1e-12
+                    if accepted:
+                        break
+                    # The warm start failed: retry from the numpy path's start, X0 + J dq.
+                    sx, sy, sp = px, py, pp
+                if not accepted:
                     failed = True
                     break
                 if edges_position:
