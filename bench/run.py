@@ -161,16 +161,32 @@ def bench_robot(name: str, quick: bool) -> None:
         diff <= RELATIVE_TOLERANCE,
     )
 
-    # The edge map.
-    seconds, edge_map = best_time(
-        lambda: compute_error_map(design, PHI, STEP, "edges", EDGE_POINTS), max(1, repeats - 1)
-    )
-    edge_rate = inside / seconds
-    ratio = edge_rate / baseline_rate
+    # The edge map (the numpy fallback would need many minutes: timed on a subset there).
     solves = 8 + 12 * (EDGE_POINTS - 2)
+    if _kernels.AVAILABLE:
+        seconds, edge_map = best_time(
+            lambda: compute_error_map(design, PHI, STEP, "edges", EDGE_POINTS),
+            max(1, repeats - 1),
+        )
+        edge_rate, what = inside / seconds, f"map in {seconds:.3f} s"
+    else:
+        part, part_where = map_nodes(corner_map, 2000, seed=6)
+        seconds, part_result = best_time(
+            lambda: analysis.local_max_errors(design, part, "edges", EDGE_POINTS), 1
+        )
+        # An edge "map" holding the subset only (its OK nodes are sampled below).
+        edge_map = type(corner_map)(**corner_map.__dict__)
+        edge_map.max_position_error = np.full_like(corner_map.max_position_error, np.nan)
+        edge_map.max_orientation_error = np.full_like(corner_map.max_orientation_error, np.nan)
+        edge_map.status = np.full_like(corner_map.status, 255)
+        edge_map.max_position_error[part_where] = part_result.max_position_error
+        edge_map.max_orientation_error[part_where] = part_result.max_orientation_error
+        edge_map.status[part_where] = part_result.status
+        edge_rate, what = len(part) / seconds, f"subset of {len(part)} poses in {seconds:.3f} s"
+    ratio = edge_rate / baseline_rate
     report(
         "edges",
-        f"{name}: n={EDGE_POINTS} ({solves} solves/pose) map in {seconds:.3f} s = "
+        f"{name}: n={EDGE_POINTS} ({solves} solves/pose) {what} = "
         f"{edge_rate:,.0f} poses/s = {ratio:.1f}x baseline corners (target >= "
         f"{EDGE_RATIO_TARGET:.0f}x)",
         ratio >= EDGE_RATIO_TARGET,
@@ -316,7 +332,11 @@ def main() -> int:
     report("machine", machine_line())
     load_started = time.perf_counter()
     analysis.SinglePoseEvaluator(load_design(ROBOTS[0]), "edges")  # compile or load the kernel
-    report("info", f"kernel ready in {time.perf_counter() - load_started:.1f} s (first call)")
+    if _kernels.AVAILABLE:
+        ready = time.perf_counter() - load_started
+        report("info", f"compiled kernel ready in {ready:.1f} s (first call: cache load/compile)")
+    else:
+        report("info", "numba missing or PARERR_NO_NUMBA set: numpy fallback, targets not expected")
     for name in ROBOTS:
         bench_robot(name, args.quick)
     bench_memory()
