@@ -11,9 +11,12 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
 - publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): OK, WARN above the error
   limits, ERROR for singular/unreachable/invalid poses.
 
-A map takes seconds, a pose well under a millisecond: the map service runs in its own callback
-group on a multi-threaded executor, and the map itself is computed in a worker process so that
-the pose stream keeps being answered at full rate meanwhile.
+A map takes seconds, a pose tens of microseconds. The map is computed in a worker process, and
+its service callback (own callback group) is a coroutine that waits for the worker without
+holding the executor, so the pose stream keeps being answered at full rate meanwhile. The node
+spins on a single-threaded executor: rclpy's multi-threaded one costs too much per callback
+for a 1 kHz stream (bench/node_soak.py, 20 s at 1 kHz: 16457 of 20000 poses lost with it,
+none with this).
 """
 
 from __future__ import annotations
@@ -31,9 +34,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose2D, PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -272,10 +276,10 @@ class AccuracyNode(Node):
 
     # ------------------------------------------------------------------ maps
 
-    def _on_map_request(self, request, response):
+    async def _on_map_request(self, request, response):
         call_id = self._log_call(request)
         try:
-            self._compute_map(request, response)
+            await self._compute_map(request, response)
         except Exception as error:  # noqa: BLE001 - a failed map must not stop the node
             response.success = False
             response.message = f"map computation failed: {error}"
@@ -283,7 +287,7 @@ class AccuracyNode(Node):
         self._log_call(response, call_id)
         return response
 
-    def _compute_map(self, request, response) -> None:
+    async def _compute_map(self, request, response) -> None:
         method = request.method or self.settings["method"]
         step = request.resolution or self.settings["map_resolution"]
         problems = []
@@ -310,10 +314,15 @@ class AccuracyNode(Node):
             f"computing error map at phi = {math.degrees(request.phi):.4g} deg, "
             f"step {step} m, {method}"
         )
-        future = self._map_worker.submit(
+        # The map runs in the worker process while this coroutine is suspended, so the executor
+        # thread goes on serving poses. The done callback's scheduling wakes the executor.
+        finished = Future(executor=self.executor)
+        finished.add_done_callback(lambda _: None)
+        work = self._map_worker.submit(
             compute_error_map, self.design, request.phi, step, method, self.settings["edge_points"]
         )
-        error_map = future.result()
+        work.add_done_callback(finished.set_result)
+        error_map = (await finished).result()
         conversions.fill_map_response(response, error_map)
         self.get_logger().info(f"error map done: {response.message}")
         self._publish_map(error_map)
@@ -462,7 +471,9 @@ def main(args: list[str] | None = None) -> int:
         print(f"parerr_node: bad configuration: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = MultiThreadedExecutor(num_threads=4)
+    # One thread: rclpy's MultiThreadedExecutor costs more per callback than a 1 kHz pose
+    # stream allows (measured: a third of the poses lost); maps do not need it (see above).
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()
