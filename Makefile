@@ -33,7 +33,7 @@ PKG_SOURCES := setup.py setup.cfg package.xml resource/parerr_ros \
 
 .PHONY: setup lint test run bench clean distclean help
 
-setup: $(VENV)/.stamp-pkg $(VENV)/.stamp-msgs
+setup: $(VENV)/.stamp-pkg $(VENV)/.stamp-msgs $(VENV)/.stamp-kernel
 
 help:
 	@echo "make setup      create .venv (pinned ROS wheels etc.), build parerr_msgs, pip install -e ."
@@ -87,6 +87,12 @@ $(VENV)/.stamp-pkg: $(PKG_SOURCES) $(VENV)/.stamp-deps
 	test -x $(VENV)/bin/parerr && test -x $(VENV)/bin/parerr_node
 	touch $@
 
+# Compile the numba kernel once into its on-disk cache (~20 s), so the node's first start and
+# the first test do not pay for it.
+$(VENV)/.stamp-kernel: parerr_ros/accuracy/_kernels.py $(VENV)/.stamp-pkg
+	$(PY) -c 'from parerr_ros.accuracy import load_design; from parerr_ros.accuracy.analysis import SinglePoseEvaluator; [SinglePoseEvaluator(load_design(n)) for n in ("paper-3rpr", "paper-3prr")]'
+	touch $@
+
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
@@ -100,8 +106,11 @@ run: setup
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
 	    $(VENV)/bin/parerr demo --params config/parerr.yaml --log out/demo.mcap
 
+# Core throughput/latency/memory against the naive baseline, then the node's 1 kHz soak (60 s).
 bench: setup
 	$(PY) bench/run.py
+	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
+	    $(PY) bench/node_soak.py --rate 1000 --seconds 60
 
 clean:
 	rm -rf build out
