@@ -15,6 +15,7 @@ import argparse
 import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import threading
@@ -61,13 +62,18 @@ def main() -> int:
     received_ns = np.zeros(count, dtype=np.int64)
     statuses = np.full(count, 255, dtype=np.uint8)
 
-    def on_error(message: PoseError) -> None:
-        index = message.header.stamp.sec * 1_000_000 + message.header.stamp.nanosec // 1000
+    status_offset = _status_offset()
+
+    def on_error(raw: bytes) -> None:
+        # Raw CDR: 4-byte encapsulation, then header.stamp (int32 sec, uint32 nanosec). Not
+        # deserializing keeps this process from being the bottleneck it would measure.
+        sec, nanosec = struct.unpack_from("<iI", raw, 4)
+        index = sec * 1_000_000 + nanosec // 1000
         if 0 <= index < count and received_ns[index] == 0:
             received_ns[index] = time.monotonic_ns()
-            statuses[index] = message.status
+            statuses[index] = raw[status_offset(raw)]
 
-    node.create_subscription(PoseError, "/parerr/pose_error", on_error, 10000)
+    node.create_subscription(PoseError, "/parerr/pose_error", on_error, 10000, raw=True)
     publisher = node.create_publisher(PoseStamped, "/commanded_pose", 10000)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -139,6 +145,19 @@ def main() -> int:
     ok = lost == 0 and achieved >= 0.98 * args.rate
     print(f"  {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
+
+
+def _status_offset():
+    """Byte offset of PoseError.status in a serialized message (after the variable frame_id)."""
+
+    def offset(raw: bytes) -> int:
+        # CDR aligns relative to the payload, which starts after the 4-byte encapsulation.
+        (frame_length,) = struct.unpack_from("<I", raw, 12)  # includes the NUL
+        after_frame = 12 + frame_length
+        first_double = (after_frame + 7) & ~7  # x; then y, phi and the two errors
+        return 4 + first_double + 5 * 8
+
+    return offset
 
 
 if __name__ == "__main__":
