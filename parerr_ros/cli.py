@@ -142,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     except DesignError as error:
         print(f"parerr: {error}", file=sys.stderr)
         return 2
+    except ValueError as error:  # the core's refusals of bad arguments, e.g. a huge grid
+        print(f"parerr: {error}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
 

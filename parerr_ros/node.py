@@ -21,9 +21,7 @@ none with this).
 
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import multiprocessing
 import sys
 import threading
 import time
@@ -49,6 +47,7 @@ from .accuracy import METHODS, DesignError, RobotDesign, load_design, local_max_
 from .accuracy.analysis import SinglePoseEvaluator
 from .accuracy.errormap import compute_error_map
 from .accuracy.workspace import grid_shape
+from .map_worker import start_map_worker
 
 POSE_TYPES = {"PoseStamped": PoseStamped, "Pose2D": Pose2D}
 
@@ -113,7 +112,13 @@ class AccuracyNode(Node):
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
         map_group = MutuallyExclusiveCallbackGroup()
-        self.map_service_name = self.resolve_service_name("~/compute_error_map")
+        # resolve_service_name is not in every rclpy (Humble); "~/" is the node's own name.
+        resolve = getattr(self, "resolve_service_name", None)
+        self.map_service_name = (
+            resolve("~/compute_error_map")
+            if resolve
+            else f"{self.get_fully_qualified_name()}/compute_error_map"
+        )
         self.map_service = self.create_service(
             ComputeErrorMap, "~/compute_error_map", self._on_map_request, callback_group=map_group
         )
@@ -136,9 +141,7 @@ class AccuracyNode(Node):
             )
             for name in ("position", "orientation")
         }
-        self._map_worker = concurrent.futures.ProcessPoolExecutor(
-            max_workers=1, mp_context=multiprocessing.get_context("spawn")
-        )
+        self._map_worker = start_map_worker()
         self._diagnostics = _DiagnosticsState(self.settings)
         self.create_timer(self.settings["diagnostics_period"], self._publish_diagnostics)
         if self._log is not None:
@@ -318,11 +321,13 @@ class AccuracyNode(Node):
         # thread goes on serving poses. The done callback's scheduling wakes the executor.
         finished = Future(executor=self.executor)
         finished.add_done_callback(lambda _: None)
-        work = self._map_worker.submit(
-            compute_error_map, self.design, request.phi, step, method, self.settings["edge_points"]
+        self._map_worker.apply_async(
+            compute_error_map,
+            (self.design, request.phi, step, method, self.settings["edge_points"]),
+            callback=finished.set_result,
+            error_callback=finished.set_exception,
         )
-        work.add_done_callback(finished.set_result)
-        error_map = (await finished).result()
+        error_map = await finished
         conversions.fill_map_response(response, error_map)
         self.get_logger().info(f"error map done: {response.message}")
         self._publish_map(error_map)
@@ -392,7 +397,11 @@ class AccuracyNode(Node):
             if self._log is not None:
                 self._log.close()
                 self._log = None
-        self._map_worker.shutdown(wait=False, cancel_futures=True)
+        if self._map_worker is not None:
+            # A map still running is abandoned: terminate, not wait.
+            self._map_worker.terminate()
+            self._map_worker.join()
+            self._map_worker = None
 
 
 LEVEL_NAMES = ("ok", "warn", "error")

@@ -105,3 +105,12 @@ def test_robots_lists_both_builtins(capsys):
     assert main(["robots"]) == 0
     out = capsys.readouterr().out
     assert "paper-3rpr" in out and "paper-3prr" in out
+
+
+def test_map_refuses_a_grid_too_large_for_memory(tmp_path, capsys):
+    code = main(
+        ["map", "--robot", "paper-3prr", "--phi-deg", "0", "--step", "1e-5", "--out", str(tmp_path)]
+    )
+    assert code == 2
+    assert "use a larger step" in capsys.readouterr().err
+    assert not (tmp_path / "errors.npz").exists()

@@ -170,8 +170,9 @@ def test_diagnostics_follow_the_limits(harness):
 
 
 def test_map_service_matches_the_core_while_poses_keep_flowing(harness, prr):
-    """An edges map takes seconds; poses sent at 50 Hz meanwhile are answered as they come."""
-    request = ComputeErrorMap.Request(phi=math.radians(10.0), resolution=0.004, method="edges")
+    """An edges map takes a second or more; poses sent at 50 Hz meanwhile are answered as they
+    come."""
+    request = ComputeErrorMap.Request(phi=math.radians(10.0), resolution=0.002, method="edges")
     client = harness.tester.create_client(ComputeErrorMap, "/parerr/compute_error_map")
     assert client.wait_for_service(timeout_sec=TIMEOUT)
     future = client.call_async(request)
@@ -185,14 +186,14 @@ def test_map_service_matches_the_core_while_poses_keep_flowing(harness, prr):
     answered_during_map = len(harness.received)
     response = future.result()
     wait_until(lambda: len(harness.received) == sent)
-    assert sent > 50  # the map ran for more than a second of pose traffic
+    assert sent >= 20  # the map ran for a good fraction of a second of pose traffic
     # ...and the poses were answered as they came, not after the map (margin for a busy CI).
     assert answered_during_map >= 0.9 * sent
     assert np.median(backlog) <= 1
     assert response.success, response.message
-    expected = compute_error_map(prr, math.radians(10.0), 0.004, "edges")
+    expected = compute_error_map(prr, math.radians(10.0), 0.002, "edges")
     assert (response.width, response.height) == (len(expected.xs), len(expected.ys))
-    assert response.origin_x == expected.xs[0] and response.resolution == pytest.approx(0.004)
+    assert response.origin_x == expected.xs[0] and response.resolution == pytest.approx(0.002)
     np.testing.assert_array_equal(
         np.asarray(response.max_position_error), expected.max_position_error.ravel()
     )

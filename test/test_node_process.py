@@ -6,6 +6,7 @@ mcap-ros2-support's decoder) and compared with what this test received over ROS.
 
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -299,6 +300,7 @@ def test_call_map_and_replay_against_a_running_node(tmp_path, client, prr):
                 "0.02",
                 "--out",
                 str(out),
+                "--png",
                 "--json",
             ],
             capture_output=True,
@@ -325,5 +327,29 @@ def test_call_map_and_replay_against_a_running_node(tmp_path, client, prr):
     grids = np.load(out / "errors.npz")
     np.testing.assert_array_equal(grids["max_position_error"], expected.max_position_error)
     np.testing.assert_array_equal(grids["status"], expected.status)
+    assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     summary = json.loads(called.stdout)
     assert summary["counts"] == expected.summary()["counts"]
+
+
+def test_ctrl_c_during_a_map_stops_cleanly(tmp_path, client):
+    """Ctrl-C reaches the whole process group, map worker included: still no traceback."""
+    log = tmp_path / "ctrl_c.mcap"
+    params = write_params(tmp_path / "params.yaml", robot="paper-3rpr", mcap_path=str(log))
+    process = subprocess.Popen(
+        [str(NODE), "--ros-args", "--params-file", str(params)],
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    client.wait_connected(process)
+    assert client.map_client.wait_for_service(timeout_sec=20)
+    client.map_client.call_async(ComputeErrorMap.Request(phi=0.0, resolution=0.002, method="edges"))
+    time.sleep(1.0)
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 0, stderr
+    assert "Traceback" not in stderr
+    with AnyReader([log]) as reader:  # finalized, with the request that was in flight
+        topics = {c.topic: c.msgcount for c in reader.connections}
+    assert topics.get("/parerr/compute_error_map/request") == 1

@@ -4,7 +4,14 @@ Imports numpy and scipy only (PyYAML lazily, when a design file is read), so it 
 and tested without ROS 2.
 """
 
-from .analysis import MethodUsed, PoseErrors, Status, local_max_errors
+from .analysis import (
+    MethodUsed,
+    PoseErrors,
+    PoseResult,
+    SinglePoseEvaluator,
+    Status,
+    local_max_errors,
+)
 from .design import (
     METHODS,
     DesignError,
@@ -19,6 +26,8 @@ __all__ = [
     "DesignError",
     "MethodUsed",
     "PoseErrors",
+    "PoseResult",
+    "SinglePoseEvaluator",
     "RobotDesign",
     "Status",
     "builtin_robots",

@@ -11,7 +11,11 @@ import numpy as np
 
 from .analysis import MethodUsed, PoseErrors, Status, local_max_errors
 from .design import RobotDesign
-from .workspace import grid_points
+from .workspace import grid_points, grid_shape
+
+#: Largest grid (nodes of the bounding box) a map may have: 50 million nodes already need
+#: about 2.4 GB for the result grids alone.
+MAX_GRID_NODES = 50_000_000
 
 #: Status value of grid nodes outside the workspace (never analysed).
 OUTSIDE = 255
@@ -118,6 +122,12 @@ def compute_error_map(
     if not np.isfinite(phi):
         raise ValueError(f"phi must be finite (got {phi})")
     started = time.perf_counter()
+    height, width = grid_shape(design.workspace, step)
+    if height * width > MAX_GRID_NODES:
+        raise ValueError(
+            f"step {step} m gives a {width} x {height} grid, more than {MAX_GRID_NODES} nodes; "
+            "use a larger step"
+        )
     xs, ys, inside = grid_points(design.workspace, step)
     shape = inside.shape
     rows, cols = np.nonzero(inside)
