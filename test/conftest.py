@@ -1,5 +1,7 @@
 """Shared fixtures: the paper's two designs and the synthetic test designs."""
 
+import os
+import random
 from pathlib import Path
 
 import pytest
@@ -7,6 +9,12 @@ import pytest
 from parerr_ros.accuracy import load_design
 
 DATA = Path(__file__).parent / "data"
+
+# ROS isolation also for a bare `pytest` (the Makefile sets both): this machine only, and a
+# domain of its own so parallel runs do not see each other's nodes. Set before any rclpy init;
+# the node processes the tests start inherit it.
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
 
 
 @pytest.fixture(scope="session")
