@@ -188,21 +188,10 @@ def cmd_pose(args, parser) -> int:
 
 
 def cmd_map(args, parser) -> int:
-    design = load_design(args.robot)
-    phi = _phi_of(args)
-    if not (math.isfinite(args.step) and args.step > 0):
-        parser.error(f"--step must be a positive number of metres (got {args.step})")
+    design, phi = _map_arguments(args, parser)
     error_map = _compute_map(args, design, phi)
-    args.out.mkdir(parents=True, exist_ok=True)
-    error_map.save(args.out / "errors.npz")
     summary = error_map.summary()
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    written = [args.out / "errors.npz", args.out / "summary.json"]
-    if args.png:
-        from .plotting import save_map_png  # matplotlib only when a picture is wanted
-
-        save_map_png(error_map, design, args.out / "map.png")
-        written.append(args.out / "map.png")
+    written = save_map_outputs(error_map, summary, design, args.out, args.png)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -211,13 +200,31 @@ def cmd_map(args, parser) -> int:
     return 0
 
 
+def _map_arguments(args, parser):
+    """The design and phi [rad] of a map command, with its --step checked."""
+    if not (math.isfinite(args.step) and args.step > 0):
+        parser.error(f"--step must be a positive number of metres (got {args.step})")
+    return load_design(args.robot), _phi_of(args)
+
+
+def save_map_outputs(error_map, summary: dict, design, out: Path, png: bool) -> list[Path]:
+    """Write ``errors.npz``, ``summary.json`` and, with ``png``, ``map.png`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    error_map.save(out / "errors.npz")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    written = [out / "errors.npz", out / "summary.json"]
+    if png:
+        from .plotting import save_map_png  # matplotlib only when a picture is wanted
+
+        save_map_png(error_map, design, out / "map.png")
+        written.append(out / "map.png")
+    return written
+
+
 def cmd_compare(args, parser) -> int:
     from .accuracy.indices import compare_summary, format_comparison, index_map
 
-    design = load_design(args.robot)
-    phi = _phi_of(args)
-    if not (math.isfinite(args.step) and args.step > 0):
-        parser.error(f"--step must be a positive number of metres (got {args.step})")
+    design, phi = _map_arguments(args, parser)
     error_map = _compute_map(args, design, phi)
     indices = index_map(error_map, design)
     summary = compare_summary(indices)

@@ -97,7 +97,8 @@ def cmd_call_map(args, parser) -> int:
 
     from parerr_msgs.srv import ComputeErrorMap
 
-    from .cli import format_map_summary
+    from .accuracy import load_design
+    from .cli import format_map_summary, save_map_outputs
     from .conversions import error_map_from_response
 
     if args.png and args.out is None:
@@ -129,21 +130,17 @@ def cmd_call_map(args, parser) -> int:
         return 1
     error_map = error_map_from_response(response)
     summary = error_map.summary()
+    written = []
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        error_map.save(args.out / "errors.npz")
-        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        if args.png:
-            from .accuracy import load_design
-            from .plotting import save_map_png
-
-            save_map_png(error_map, load_design(args.robot or response.robot), args.out / "map.png")
+        # The design only matters for the picture's loci; the grids come from the node.
+        design = load_design(args.robot or response.robot) if args.png else None
+        written = save_map_outputs(error_map, summary, design, args.out, args.png)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         print(format_map_summary(summary))
-        if args.out is not None:
-            print(f"wrote {args.out / 'errors.npz'} and {args.out / 'summary.json'}")
+        if written:
+            print("wrote " + ", ".join(str(path) for path in written))
     return 0
 
 

@@ -201,6 +201,23 @@ def _orientation_reasons(parallel) -> list[str]:
     ]
 
 
+def resolve_method(
+    design: RobotDesign, method: str | None, edge_points: int | None
+) -> tuple[str, int]:
+    """The method and points per edge to use (None = the design's defaults), validated.
+
+    Raises:
+        ValueError: unknown method or edge_points < 2.
+    """
+    method = method or design.analysis.method
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
+    edge_points = edge_points or design.analysis.edge_points
+    if edge_points < 2:
+        raise ValueError(f"edge_points must be >= 2 (got {edge_points})")
+    return method, edge_points
+
+
 def local_max_errors(
     design: RobotDesign,
     poses: np.ndarray,
@@ -217,12 +234,7 @@ def local_max_errors(
     Returns:
         :class:`PoseErrors` for the N poses (never raises for bad poses: see ``status``).
     """
-    method = method or design.analysis.method
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
-    edge_points = edge_points or design.analysis.edge_points
-    if edge_points < 2:
-        raise ValueError(f"edge_points must be >= 2 (got {edge_points})")
+    method, edge_points = resolve_method(design, method, edge_points)
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ValueError(f"poses must have shape (N, 3) (got {poses.shape})")
@@ -842,12 +854,7 @@ class SinglePoseEvaluator:
         *,
         warm_up: bool = True,
     ):
-        method = method or design.analysis.method
-        if method not in METHODS:
-            raise ValueError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
-        edge_points = edge_points or design.analysis.edge_points
-        if edge_points < 2:
-            raise ValueError(f"edge_points must be >= 2 (got {edge_points})")
+        method, edge_points = resolve_method(design, method, edge_points)
         self.design = design
         self.method = method
         self.edge_points = edge_points
