@@ -40,7 +40,7 @@ sys.path.insert(0, str(HERE.parent))  # the checkout's parerr_ros, installed or 
 
 from baseline import naive_edge_max_errors, naive_max_errors  # noqa: E402
 
-from parerr_ros.accuracy import Status, _kernels, analysis, load_design  # noqa: E402
+from parerr_ros.accuracy import Status, _kernels, analysis, compiled, load_design, single_pose  # noqa: E402
 from parerr_ros.accuracy.errormap import compute_error_map  # noqa: E402
 from parerr_ros.accuracy.workspace import polygon_area  # noqa: E402
 
@@ -101,7 +101,7 @@ def machine_line() -> str:
         versions += ", numba off (numpy fallback)"
     load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     return (
-        f"{model}, {cores} cores usable, threads {analysis._thread_count()}; {versions}; "
+        f"{model}, {cores} cores usable, threads {compiled.thread_count()}; {versions}; "
         f"load average {load}"
     )
 
@@ -219,7 +219,7 @@ def bench_robot(name: str, quick: bool) -> None:
     )
 
     # Single-pose latency of the node's compute path.
-    evaluator = analysis.SinglePoseEvaluator(design)
+    evaluator = single_pose.SinglePoseEvaluator(design)
     poses, _ = map_nodes(corner_map, 2000, seed=4)
     for pose in poses[:50]:
         evaluator.evaluate(*pose)
@@ -252,9 +252,9 @@ def bench_robot(name: str, quick: bool) -> None:
         f"{len(sample) / seconds / baseline_rate:.0f}x baseline ({len(sample)} poses)",
     )
     if _kernels.AVAILABLE:
-        analysis.NEWTON_STATS[:] = 0
+        compiled.NEWTON_STATS[:] = 0
         analysis.local_max_errors(design, sample[:2000], "edges", EDGE_POINTS)
-        steps = analysis.NEWTON_STATS
+        steps = compiled.NEWTON_STATS
         report(
             "info",
             f"{name}: Newton steps per solve: corners {steps[0] / steps[1]:.2f} (from X0 + J dq),"
@@ -279,7 +279,7 @@ def memory_child() -> None:
     design = load_design("paper-3prr")
     area = abs(polygon_area(design.workspace.vertices))
     step = float(np.sqrt(area / MEMORY_POSES)) * 0.995
-    analysis.SinglePoseEvaluator(design)  # load the kernel before "after imports"
+    single_pose.SinglePoseEvaluator(design)  # load the kernel before "after imports"
     before = peak_rss_mb()
     started = time.perf_counter()
     error_map = compute_error_map(design, PHI, step)
@@ -331,7 +331,7 @@ def main() -> int:
     started = time.perf_counter()
     report("machine", machine_line())
     load_started = time.perf_counter()
-    analysis.SinglePoseEvaluator(load_design(ROBOTS[0]), "edges")  # compile or load the kernel
+    single_pose.SinglePoseEvaluator(load_design(ROBOTS[0]), "edges")  # compile or load the kernel
     if _kernels.AVAILABLE:
         ready = time.perf_counter() - load_started
         report("info", f"compiled kernel ready in {ready:.1f} s (first call: cache load/compile)")

@@ -17,8 +17,9 @@ from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap
 
 from .accuracy import PoseErrors, Status
-from .accuracy.analysis import MethodUsed, PoseResult, SinglePoseEvaluator
+from .accuracy.analysis import MethodUsed
 from .accuracy.errormap import OUTSIDE, ErrorMap
+from .accuracy.single_pose import PoseResult, SinglePoseEvaluator
 
 #: Largest deviation of a commanded quaternion from a pure rotation about z that is accepted.
 QUATERNION_TOLERANCE = 1e-6

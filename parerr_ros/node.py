@@ -44,8 +44,8 @@ from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 
 from . import conversions
 from .accuracy import METHODS, DesignError, RobotDesign, load_design, local_max_errors
-from .accuracy.analysis import SinglePoseEvaluator
 from .accuracy.errormap import compute_error_map
+from .accuracy.single_pose import SinglePoseEvaluator
 from .accuracy.workspace import grid_shape
 from .map_worker import start_map_worker
 

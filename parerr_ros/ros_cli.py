@@ -227,7 +227,7 @@ def _republish(args, info: dict, topic: str) -> int:
 
 def _verify(args, info: dict, topic: str) -> int:
     from .accuracy import load_design
-    from .accuracy.analysis import SinglePoseEvaluator
+    from .accuracy.single_pose import SinglePoseEvaluator
     from .conversions import pose_error_from_message
     from .mcap_log import iter_messages
 

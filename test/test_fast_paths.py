@@ -12,15 +12,12 @@ import numpy as np
 import pytest
 from test_kinematics import _actuated_prismatic_rpr, _mixed_design
 
-from parerr_ros.accuracy import Status, _kernels, analysis, kinematics, load_design
-from parerr_ros.accuracy.analysis import (
-    PoseResult,
-    SinglePoseEvaluator,
-    _local_max_errors_compiled,
-    _local_max_errors_numpy,
-    local_max_errors,
-)
+from parerr_ros.accuracy import Status, _kernels, kinematics, load_design
+from parerr_ros.accuracy import compiled as compiled_path
+from parerr_ros.accuracy.analysis import _local_max_errors_numpy, local_max_errors
+from parerr_ros.accuracy.compiled import local_max_errors_compiled
 from parerr_ros.accuracy.errormap import compute_error_map
+from parerr_ros.accuracy.single_pose import PoseResult, SinglePoseEvaluator
 from parerr_ros.accuracy.workspace import grid_points
 
 DATA = Path(__file__).parent / "data"
@@ -143,7 +140,7 @@ def _assert_same_record(record, expected, design):
 @pytest.mark.parametrize("phi", [0.0, math.radians(10.0)])
 def test_compiled_matches_numpy_on_the_paper_robots(paper_design, phi, method, edge_points):
     poses = _grid_poses(paper_design, phi, 0.02)
-    fast = _local_max_errors_compiled(paper_design, poses, method, edge_points)
+    fast = local_max_errors_compiled(paper_design, poses, method, edge_points)
     reference = _local_max_errors_numpy(paper_design, poses, method, edge_points)
     assert (reference.status == Status.OK).sum() > 50
     _assert_same(paper_design, fast, reference, poses)
@@ -152,7 +149,7 @@ def test_compiled_matches_numpy_on_the_paper_robots(paper_design, phi, method, e
 @needs_numba
 def test_compiled_matches_numpy_with_21_edge_points(paper_design):
     poses = _grid_poses(paper_design, 0.0, 0.05)
-    fast = _local_max_errors_compiled(paper_design, poses, "edges", 21)
+    fast = local_max_errors_compiled(paper_design, poses, "edges", 21)
     reference = _local_max_errors_numpy(paper_design, poses, "edges", 21)
     _assert_same(paper_design, fast, reference, poses)
 
@@ -168,7 +165,7 @@ def test_compiled_matches_numpy_on_every_leg_kind(which, method):
         "synthetic-ori": lambda: load_design(DATA / "synthetic_edge_ori.yaml"),
     }[which]()
     poses = _grid_poses(design, design.orientations[0], 0.01)
-    fast = _local_max_errors_compiled(design, poses, method, 7)
+    fast = local_max_errors_compiled(design, poses, method, 7)
     reference = _local_max_errors_numpy(design, poses, method, 7)
     assert (reference.status == Status.OK).sum() > 10
     # eps up to 3 mm (synthetic designs): some boxes reach a Type 2 singularity.
@@ -182,7 +179,7 @@ def test_compiled_matches_numpy_outside_the_workspace(paper_design):
     poses = _grid_poses(paper_design, 0.3, 0.005, stretch=1.1)
     poses[::97, 0] = np.nan
     poses[5::101, 2] = np.inf
-    fast = _local_max_errors_compiled(paper_design, poses, "auto", 21)
+    fast = local_max_errors_compiled(paper_design, poses, "auto", 21)
     reference = _local_max_errors_numpy(paper_design, poses, "auto", 21)
     assert len(set(reference.status.tolist())) >= 3
     _assert_same(paper_design, fast, reference, poses, strict=False)
@@ -191,7 +188,7 @@ def test_compiled_matches_numpy_outside_the_workspace(paper_design):
 @needs_numba
 def test_threads_give_identical_results(monkeypatch, prr):
     poses = _grid_poses(prr, 0.0, 0.004)
-    assert len(poses) > 4 * analysis.THREAD_BLOCK_POSES
+    assert len(poses) > 4 * compiled_path.THREAD_BLOCK_POSES
     monkeypatch.setenv("PARERR_THREADS", "1")
     one = local_max_errors(prr, poses, "auto")
     monkeypatch.setenv("PARERR_THREADS", "3")
@@ -204,7 +201,7 @@ def test_threads_give_identical_results(monkeypatch, prr):
 def test_threads_work_in_a_forked_child(prr):
     """A forked child (multiprocessing workers) gets its own thread pool."""
     poses = _grid_poses(prr, 0.0, 0.005)
-    assert len(poses) > 4 * analysis.THREAD_BLOCK_POSES
+    assert len(poses) > 4 * compiled_path.THREAD_BLOCK_POSES
     expected = local_max_errors(prr, poses, "corners").max_position_error
     reader, writer = os.pipe()
     pid = os.fork()
@@ -228,7 +225,7 @@ def test_single_pose_evaluator_gives_the_record_of_local_max_errors(paper_design
     evaluator = SinglePoseEvaluator(paper_design, "auto", 21)
     if not compiled:
         evaluator.compiled = False
-    reference = (_local_max_errors_compiled if compiled else _local_max_errors_numpy)(
+    reference = (local_max_errors_compiled if compiled else _local_max_errors_numpy)(
         paper_design, poses, "auto", 21
     )
     statuses = set()
@@ -271,12 +268,12 @@ def test_exhaustive_single_pose_uses_numpy(rpr):
 _CHILD = """
 import json, sys
 import numpy as np
-from parerr_ros.accuracy import _kernels, analysis, load_design
+from parerr_ros.accuracy import _kernels, analysis, compiled, load_design
 design = load_design("paper-3prr")
 poses = np.array(json.loads(sys.argv[1]))
 result = analysis.local_max_errors(design, poses, "auto")
 print(json.dumps({"available": _kernels.AVAILABLE,
-                  "compiled": analysis.compiled_kernel_used("auto"),
+                  "compiled": compiled.compiled_kernel_used("auto"),
                   "records": [result.record(i) for i in range(len(poses))]}))
 """
 

@@ -4,14 +4,7 @@ Imports numpy and scipy only (PyYAML lazily, when a design file is read), so it 
 and tested without ROS 2.
 """
 
-from .analysis import (
-    MethodUsed,
-    PoseErrors,
-    PoseResult,
-    SinglePoseEvaluator,
-    Status,
-    local_max_errors,
-)
+from .analysis import MethodUsed, PoseErrors, Status, local_max_errors
 from .design import (
     METHODS,
     DesignError,
@@ -20,6 +13,7 @@ from .design import (
     design_from_mapping,
     load_design,
 )
+from .single_pose import PoseResult, SinglePoseEvaluator
 
 __all__ = [
     "METHODS",
