@@ -90,7 +90,7 @@ $(VENV)/.stamp-pkg: $(PKG_SOURCES) $(VENV)/.stamp-deps
 # Compile the numba kernel once into its on-disk cache (~20 s), so the node's first start and
 # the first test do not pay for it.
 $(VENV)/.stamp-kernel: parerr_ros/accuracy/_kernels.py $(VENV)/.stamp-pkg
-	$(PY) -c 'from parerr_ros.accuracy import load_design; from parerr_ros.accuracy.analysis import SinglePoseEvaluator; [SinglePoseEvaluator(load_design(n)) for n in ("paper-3rpr", "paper-3prr")]'
+	$(PY) -c 'from parerr_ros.accuracy import SinglePoseEvaluator, load_design; [SinglePoseEvaluator(load_design(n)) for n in ("paper-3rpr", "paper-3prr")]'
 	touch $@
 
 lint: setup
