@@ -26,7 +26,7 @@ from rosbags.typesys.msg import normalize_msgtype
 
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap
-from parerr_ros.accuracy import Status
+from parerr_ros.accuracy import Status, builtin_robots
 from parerr_ros.cli import main as parerr_main
 
 NODE = Path(sys.executable).parent / "parerr_node"
@@ -174,6 +174,12 @@ def test_node_process_end_to_end(tmp_path, client):
     check_log_with_mcap_ros2(log, client.received)
     assert parerr_main(["replay", str(log), "--verify"]) == 0
     assert parerr_main(["log-info", str(log)]) == 0
+    # A changed design (eps doubled) is caught by --verify: every OK pose differs.
+    changed = tmp_path / "changed.yaml"
+    changed.write_text(
+        builtin_robots()["paper-3prr"].read_text().replace("eps: 1.0e-5", "eps: 2.0e-5")
+    )
+    assert parerr_main(["replay", str(log), "--verify", "--robot", str(changed)]) == 1
 
 
 def check_log_with_rosbags(log: Path, received: dict[int, PoseError], response) -> None:
