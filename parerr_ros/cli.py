@@ -192,11 +192,7 @@ def cmd_map(args, parser) -> int:
     error_map = _compute_map(args, design, phi)
     summary = error_map.summary()
     written = save_map_outputs(error_map, summary, design, args.out, args.png)
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(format_map_summary(summary))
-        print("wrote " + ", ".join(str(path) for path in written))
+    print_summary(summary, args.json, format_map_summary(summary), written)
     return 0
 
 
@@ -205,6 +201,16 @@ def _map_arguments(args, parser):
     if not (math.isfinite(args.step) and args.step > 0):
         parser.error(f"--step must be a positive number of metres (got {args.step})")
     return load_design(args.robot), _phi_of(args)
+
+
+def print_summary(summary: dict, as_json: bool, text: str, written: list[Path]) -> None:
+    """The summary as JSON (SI units) or as human text, then which files were written."""
+    if as_json:
+        print(json.dumps(summary, indent=2))
+        return
+    print(text)
+    if written:
+        print("wrote " + ", ".join(str(path) for path in written))
 
 
 def save_map_outputs(error_map, summary: dict, design, out: Path, png: bool) -> list[Path]:
@@ -238,12 +244,7 @@ def cmd_compare(args, parser) -> int:
         indices.save(args.out / "compare.npz")
         save_compare_png(indices, design, args.out / "compare.png")
         written = [args.out / name for name in ("compare.png", "compare.json", "compare.npz")]
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(format_comparison(summary))
-        if written:
-            print("wrote " + ", ".join(str(path) for path in written))
+    print_summary(summary, args.json, format_comparison(summary), written)
     return 0
 
 

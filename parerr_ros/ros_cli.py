@@ -98,7 +98,7 @@ def cmd_call_map(args, parser) -> int:
     from parerr_msgs.srv import ComputeErrorMap
 
     from .accuracy import load_design
-    from .cli import format_map_summary, save_map_outputs
+    from .cli import format_map_summary, print_summary, save_map_outputs
     from .conversions import error_map_from_response
 
     if args.png and args.out is None:
@@ -135,12 +135,7 @@ def cmd_call_map(args, parser) -> int:
         # The design only matters for the picture's loci; the grids come from the node.
         design = load_design(args.robot or response.robot) if args.png else None
         written = save_map_outputs(error_map, summary, design, args.out, args.png)
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print(format_map_summary(summary))
-        if written:
-            print("wrote " + ", ".join(str(path) for path in written))
+    print_summary(summary, args.json, format_map_summary(summary), written)
     return 0
 
 
