@@ -37,7 +37,7 @@ setup: $(VENV)/.stamp-pkg $(VENV)/.stamp-msgs $(VENV)/.stamp-kernel
 
 help:
 	@echo "make setup      create .venv (pinned ROS wheels etc.), build parerr_msgs, pip install -e ."
-	@echo "make lint       ruff check ."
+	@echo "make lint       ruff check + format check + import contracts (.importlinter)"
 	@echo "make test       setup + lint + pytest -q test"
 	@echo "make run        parerr_node on config/parerr.yaml with a demo publisher (log: out/demo.mcap)"
 	@echo "make bench      bench/run.py"
@@ -89,13 +89,14 @@ $(VENV)/.stamp-pkg: $(PKG_SOURCES) $(VENV)/.stamp-deps
 
 # Compile the numba kernel once into its on-disk cache (~20 s), so the node's first start and
 # the first test do not pay for it.
-$(VENV)/.stamp-kernel: parerr_ros/accuracy/_kernels.py $(VENV)/.stamp-pkg
+$(VENV)/.stamp-kernel: parerr_ros/accuracy/_kernel_legs.py parerr_ros/accuracy/_kernel_analysis.py $(VENV)/.stamp-pkg
 	$(PY) -c 'from parerr_ros.accuracy import SinglePoseEvaluator, load_design; [SinglePoseEvaluator(load_design(n)) for n in ("paper-3rpr", "paper-3prr")]'
 	touch $@
 
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/lint-imports --no-cache
 
 test: setup lint
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \

@@ -1,12 +1,21 @@
-"""Soak benchmark of the running node: a 1 kHz commanded-pose stream for 60 s.
+"""Soak and capacity benchmark of the running node, against a minimal rclpy node.
 
-Starts ``parerr_node`` (default params, no log unless --log) as its own process, publishes
-PoseStamped at the given rate from this process, and matches every ``PoseError`` to its pose
-through the header stamp (copied by the node). Prints the number of lost poses and the
-pose-to-error latency percentiles, and exits non-zero when a pose was lost or the achieved
-rate fell short of the target.
+The node runs as its own process (as a user runs it); this process is the stage controller: it
+publishes ``PoseStamped`` at a fixed rate and matches every ``PoseError`` to its pose through
+the header stamp (the node copies it). Replies are read as raw CDR, so the measuring process
+is not the bottleneck it measures. Both processes share this machine's cores.
 
-    .venv/bin/python bench/node_soak.py [--rate 1000] [--seconds 60] [--log out/soak.mcap]
+Modes:
+
+- ``soak`` (default): ``--runs`` times, the minimal node (``bench/minimal_node.py``: subscribe,
+  copy the header into a ``PoseError``, publish; no compute, no log) and then parerr_node with
+  its MCAP log on, each for ``--seconds`` at ``--rate``. Passes when parerr lost no pose in any
+  run and its p99 latency is within ``--p99-ratio`` of the minimal node's in every run.
+- ``capacity``: parerr_node with its log on, ``--seconds`` at each of ``--rates``; the capacity
+  is the highest rate with no pose lost. Passes when it is at least ``--capacity-target``.
+
+    .venv/bin/python bench/node_soak.py soak [--runs 5] [--rate 1000] [--seconds 60]
+    .venv/bin/python bench/node_soak.py capacity [--rates 1000,2000,3000,4000] [--seconds 20]
 """
 
 from __future__ import annotations
@@ -18,146 +27,231 @@ import signal
 import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
+BENCH = Path(__file__).resolve().parent
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rate", type=float, default=1000.0, help="commanded poses per second")
-    parser.add_argument("--seconds", type=float, default=60.0, help="duration of the stream")
-    parser.add_argument("--robot", default="paper-3prr")
-    parser.add_argument("--method", default="auto")
-    parser.add_argument("--log", type=Path, help="let the node log to this MCAP file")
-    args = parser.parse_args()
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-    import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.executors import SingleThreadedExecutor
-
-    from parerr_msgs.msg import PoseError
-
+def node_command(kind: str, log: Path | None, robot: str, method: str) -> list[str]:
+    """The command line of the node under test."""
+    if kind == "minimal":
+        return [sys.executable, str(BENCH / "minimal_node.py")]
     command = [
         str(Path(sys.executable).parent / "parerr_node"),
         "--ros-args",
         "-p",
-        f"robot:={args.robot}",
+        f"robot:={robot}",
         "-p",
-        f"method:={args.method}",
+        f"method:={method}",
         "--log-level",
         "warn",
     ]
-    if args.log:
-        args.log.unlink(missing_ok=True)
-        command += ["-p", f"mcap_path:={args.log}"]
-    node_process = subprocess.Popen(command)
-    rclpy.init()
-    node = rclpy.create_node("parerr_soak")
-    count = int(args.rate * args.seconds)
-    sent_ns = np.zeros(count, dtype=np.int64)
-    received_ns = np.zeros(count, dtype=np.int64)
-    statuses = np.full(count, 255, dtype=np.uint8)
+    if log is not None:
+        command += ["-p", f"mcap_path:={log}"]
+    return command
 
-    status_offset = _status_offset()
 
-    def on_error(raw: bytes) -> None:
-        # Raw CDR: 4-byte encapsulation, then header.stamp (int32 sec, uint32 nanosec). Not
-        # deserializing keeps this process from being the bottleneck it would measure.
+class Client:
+    """The stage controller: one rclpy node publishing poses and timing the replies."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.executors import SingleThreadedExecutor
+
+        from parerr_msgs.msg import PoseError
+
+        rclpy.init()
+        self.node = rclpy.create_node("parerr_soak")
+        self.received_ns = np.zeros(0, dtype=np.int64)
+        self.node.create_subscription(
+            PoseError, "/parerr/pose_error", self._on_error, 100_000, raw=True
+        )
+        self.publisher = self.node.create_publisher(PoseStamped, "/commanded_pose", 100_000)
+        self.message = PoseStamped()
+        self.message.header.frame_id = "stage"
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        threading.Thread(target=self.executor.spin, daemon=True).start()
+
+    def _on_error(self, raw: bytes) -> None:
+        # Raw CDR: 4-byte encapsulation, then header.stamp (int32 sec, uint32 nanosec); the
+        # stamp carries the pose index.
         sec, nanosec = struct.unpack_from("<iI", raw, 4)
         index = sec * 1_000_000 + nanosec // 1000
-        if 0 <= index < count and received_ns[index] == 0:
-            received_ns[index] = time.monotonic_ns()
-            statuses[index] = raw[status_offset(raw)]
+        if 0 <= index < len(self.received_ns) and self.received_ns[index] == 0:
+            self.received_ns[index] = time.monotonic_ns()
 
-    node.create_subscription(PoseError, "/parerr/pose_error", on_error, 10000, raw=True)
-    publisher = node.create_publisher(PoseStamped, "/commanded_pose", 10000)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
-    try:
-        deadline = time.monotonic() + 30
+    def run(self, command: list[str], rate: float, seconds: float) -> dict:
+        """Start the node, stream ``rate * seconds`` poses, stop it; figures of the run."""
+        count = int(rate * seconds)
+        self.received_ns = np.zeros(count, dtype=np.int64)
+        sent_ns = np.zeros(count, dtype=np.int64)
+        process = subprocess.Popen(command)
+        try:
+            if not self._wait_connected(process):
+                raise RuntimeError(f"node did not come up: {' '.join(command)}")
+            achieved = self._stream(count, rate, sent_ns)
+            deadline = time.monotonic() + 10
+            while (self.received_ns == 0).any() and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        got = self.received_ns > 0
+        latency_ms = (self.received_ns[got] - sent_ns[got]) / 1e6
+        p50, p99, worst = np.percentile(latency_ms, [50, 99, 100]) if got.any() else [math.nan] * 3
+        return {
+            "lost": int(count - got.sum()),
+            "count": count,
+            "achieved": achieved,
+            "p50": p50,
+            "p99": p99,
+            "max": worst,
+            "exit": process.returncode,
+        }
+
+    def _wait_connected(self, process) -> bool:
+        deadline = time.monotonic() + 60
         while (
-            node.count_publishers("/parerr/pose_error") == 0
-            or publisher.get_subscription_count() == 0
+            self.node.count_publishers("/parerr/pose_error") == 0
+            or self.publisher.get_subscription_count() == 0
         ):
-            if time.monotonic() > deadline or node_process.poll() is not None:
-                print("node did not come up", file=sys.stderr)
-                return 2
+            if time.monotonic() > deadline or process.poll() is not None:
+                return False
             time.sleep(0.05)
-        time.sleep(1.0)  # let discovery settle in both directions
+        time.sleep(1.0)  # let matching settle in both directions
+        return True
+
+    def _stream(self, count: int, rate: float, sent_ns: np.ndarray) -> float:
         rng = np.random.default_rng(0)
-        poses = np.column_stack(
-            [
-                rng.uniform(-0.1, 0.1, count),
-                rng.uniform(-0.1, 0.1, count),
-                rng.uniform(-0.1, 0.1, count),
-            ]
+        poses = rng.uniform(-0.1, 0.1, (count, 3))
+        message, publish = self.message, self.publisher.publish
+        stamp, position, orientation = (
+            message.header.stamp,
+            message.pose.position,
+            message.pose.orientation,
         )
-        message = PoseStamped()
-        message.header.frame_id = "stage"
-        period_ns = int(1e9 / args.rate)
+        period_ns = int(1e9 / rate)
         start = time.monotonic_ns()
         for index in range(count):
             due = start + index * period_ns
             while (now := time.monotonic_ns()) < due:
                 if due - now > 200_000:
                     time.sleep((due - now - 100_000) / 1e9)
-            # The stamp carries the pose index (in microsecond units) so replies can be matched.
-            message.header.stamp.sec, micro = divmod(index, 1_000_000)
-            message.header.stamp.nanosec = micro * 1000
-            message.pose.position.x, message.pose.position.y = poses[index, 0], poses[index, 1]
-            message.pose.orientation.z = math.sin(poses[index, 2] / 2)
-            message.pose.orientation.w = math.cos(poses[index, 2] / 2)
+            stamp.sec, micro = divmod(index, 1_000_000)
+            stamp.nanosec = micro * 1000
+            position.x, position.y = poses[index, 0], poses[index, 1]
+            orientation.z, orientation.w = (
+                math.sin(poses[index, 2] / 2),
+                math.cos(poses[index, 2] / 2),
+            )
             sent_ns[index] = time.monotonic_ns()
-            publisher.publish(message)
-        achieved = count / ((time.monotonic_ns() - start) / 1e9)
-        wait_until = time.monotonic() + 10
-        while (received_ns == 0).any() and time.monotonic() < wait_until:
-            time.sleep(0.05)
-    finally:
-        node_process.send_signal(signal.SIGINT)
-        node_process.wait(timeout=30)
-        executor.shutdown(timeout_sec=1.0)
+            publish(message)
+        return count / ((time.monotonic_ns() - start) / 1e9)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
 
-    got = received_ns > 0
-    latency_us = (received_ns[got] - sent_ns[got]) / 1e3
-    lost = int(count - got.sum())
-    p50, p90, p99, p999 = (
-        np.percentile(latency_us, [50, 90, 99, 99.9]) if got.any() else [math.nan] * 4
+
+def line(name: str, figures: dict) -> str:
+    return (
+        f"  {name:22s} lost {figures['lost']:6d} of {figures['count']}"
+        f"  at {figures['achieved']:7.1f} Hz"
+        f"  latency p50 {figures['p50']:7.2f} ms  p99 {figures['p99']:7.2f} ms"
+        f"  max {figures['max']:8.2f} ms  exit {figures['exit']}"
     )
+
+
+def soak(args, client: Client, folder: Path) -> bool:
     print(
-        f"node soak: {count} poses at {achieved:.1f} Hz (target {args.rate:g} Hz) for "
-        f"{args.seconds:g} s, robot {args.robot}, method {args.method}"
+        f"node soak: {args.runs} runs of {args.seconds:g} s at {args.rate:g} Hz, minimal node vs "
+        f"parerr_node ({args.robot}, {args.method}, MCAP log on)"
     )
-    print(f"  lost poses: {lost} (target 0)")
-    worst = latency_us.max() if got.any() else math.nan
+    ok = True
+    ratios, parerr_p99, minimal_p99, lost = [], [], [], []
+    for run in range(1, args.runs + 1):
+        minimal = client.run(
+            node_command("minimal", None, args.robot, args.method), args.rate, args.seconds
+        )
+        log = folder / f"soak{run}.mcap"
+        parerr = client.run(
+            node_command("parerr", log, args.robot, args.method), args.rate, args.seconds
+        )
+        ratio = parerr["p99"] / minimal["p99"]
+        ratios.append(ratio)
+        parerr_p99.append(parerr["p99"])
+        minimal_p99.append(minimal["p99"])
+        lost.append(parerr["lost"])
+        print(f" run {run}:")
+        print(line("minimal node", minimal))
+        print(line("parerr_node + log", parerr) + f"  p99 ratio {ratio:.2f}")
+        ok &= parerr["lost"] == 0 and ratio <= args.p99_ratio and parerr["exit"] == 0
+        ok &= parerr["achieved"] >= 0.98 * args.rate
+        log.unlink(missing_ok=True)
     print(
-        f"  pose-to-error latency [µs]: p50 {p50:.0f}  p90 {p90:.0f}  p99 {p99:.0f}  "
-        f"p99.9 {p999:.0f}  max {worst:.0f}"
+        f"  summary over {args.runs} runs: parerr lost {min(lost)}-{max(lost)}; p99 parerr "
+        f"{min(parerr_p99):.2f}-{max(parerr_p99):.2f} ms, minimal {min(minimal_p99):.2f}-"
+        f"{max(minimal_p99):.2f} ms; ratio {min(ratios):.2f}-{max(ratios):.2f} "
+        f"(target 0 lost in every run, ratio <= {args.p99_ratio:g})"
     )
-    values, counts = np.unique(statuses[got], return_counts=True)
-    print(f"  statuses: {dict(zip(values.tolist(), counts.tolist(), strict=True))}")
-    ok = lost == 0 and achieved >= 0.98 * args.rate
     print(f"  {'PASS' if ok else 'FAIL'}")
+    return ok
+
+
+def capacity(args, client: Client, folder: Path) -> bool:
+    rates = [float(rate) for rate in args.rates.split(",")]
+    print(
+        f"node capacity: parerr_node ({args.robot}, {args.method}, MCAP log on), "
+        f"{args.seconds:g} s per rate"
+    )
+    best = 0.0
+    for rate in rates:
+        log = folder / f"capacity{rate:g}.mcap"
+        figures = client.run(
+            node_command("parerr", log, args.robot, args.method), rate, args.seconds
+        )
+        print(line(f"{rate:g} Hz", figures))
+        log.unlink(missing_ok=True)
+        if figures["lost"] == 0 and figures["achieved"] >= 0.98 * rate:
+            best = max(best, rate)
+    ok = best >= args.capacity_target
+    print(f"  capacity (0 lost): {best:g} Hz (target >= {args.capacity_target:g} Hz)")
+    print(f"  {'PASS' if ok else 'FAIL'}")
+    return ok
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("mode", nargs="?", choices=("soak", "capacity"), default="soak")
+    parser.add_argument("--rate", type=float, default=1000.0, help="commanded poses per second")
+    parser.add_argument("--rates", default="1000,2000,3000,4000", help="capacity: rates [Hz]")
+    parser.add_argument("--seconds", type=float, default=60.0, help="duration of each stream [s]")
+    parser.add_argument("--runs", type=int, default=5, help="soak: number of runs")
+    parser.add_argument("--p99-ratio", type=float, default=2.0, help="soak: p99 target ratio")
+    parser.add_argument("--capacity-target", type=float, default=3000.0, help="[Hz]")
+    parser.add_argument("--robot", default="paper-3prr")
+    parser.add_argument("--method", default="auto")
+    args = parser.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    client = Client()
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            ok = (soak if args.mode == "soak" else capacity)(args, client, Path(folder))
+    finally:
+        client.close()
     return 0 if ok else 1
-
-
-def _status_offset():
-    """Byte offset of PoseError.status in a serialized message (after the variable frame_id)."""
-
-    def offset(raw: bytes) -> int:
-        # CDR aligns relative to the payload, which starts after the 4-byte encapsulation.
-        (frame_length,) = struct.unpack_from("<I", raw, 12)  # includes the NUL
-        after_frame = 12 + frame_length
-        first_double = (after_frame + 7) & ~7  # x; then y, phi and the two errors
-        return 4 + first_double + 5 * 8
-
-    return offset
 
 
 if __name__ == "__main__":

@@ -40,9 +40,16 @@ sys.path.insert(0, str(HERE.parent))  # the checkout's parerr_ros, installed or 
 
 from baseline import naive_edge_max_errors, naive_max_errors  # noqa: E402
 
-from parerr_ros.accuracy import Status, _kernels, analysis, compiled, load_design, single_pose  # noqa: E402
-from parerr_ros.accuracy.errormap import compute_error_map  # noqa: E402
+from parerr_ros.accuracy import (  # noqa: E402
+    SinglePoseEvaluator,
+    Status,
+    compiled_available,
+    load_design,
+    local_max_errors,
+    select_backend,
+)
 from parerr_ros.accuracy.workspace import polygon_area  # noqa: E402
+from parerr_ros.maps import compute_error_map  # noqa: E402
 
 ROBOTS = ("paper-3rpr", "paper-3prr")
 PHI = 0.0
@@ -95,15 +102,16 @@ def machine_line() -> str:
     import scipy
 
     versions += f", scipy {scipy.__version__}"
-    if _kernels.AVAILABLE:
-        versions += f", numba {_kernels.numba.__version__} (kernel on)"
+    threads = 1
+    if compiled_available():
+        import numba
+
+        versions += f", numba {numba.__version__} (kernel on)"
+        threads = select_backend("corners").thread_count()
     else:
         versions += ", numba off (numpy fallback)"
     load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
-    return (
-        f"{model}, {cores} cores usable, threads {compiled.thread_count()}; {versions}; "
-        f"load average {load}"
-    )
+    return f"{model}, {cores} cores usable, threads {threads}; {versions}; load average {load}"
 
 
 def map_nodes(error_map, count: int, seed: int) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
@@ -163,7 +171,7 @@ def bench_robot(name: str, quick: bool) -> None:
 
     # The edge map (the numpy fallback would need many minutes: timed on a subset there).
     solves = 8 + 12 * (EDGE_POINTS - 2)
-    if _kernels.AVAILABLE:
+    if compiled_available():
         seconds, edge_map = best_time(
             lambda: compute_error_map(design, PHI, STEP, "edges", EDGE_POINTS),
             max(1, repeats - 1),
@@ -172,7 +180,7 @@ def bench_robot(name: str, quick: bool) -> None:
     else:
         part, part_where = map_nodes(corner_map, 2000, seed=6)
         seconds, part_result = best_time(
-            lambda: analysis.local_max_errors(design, part, "edges", EDGE_POINTS), 1
+            lambda: local_max_errors(design, part, "edges", EDGE_POINTS), 1
         )
         # An edge "map" holding the subset only (its OK nodes are sampled below).
         edge_map = type(corner_map)(**corner_map.__dict__)
@@ -204,7 +212,7 @@ def bench_robot(name: str, quick: bool) -> None:
         diff <= RELATIVE_TOLERANCE,
     )
     some, some_where = map_nodes(edge_map, 50 if quick else 200, seed=3)
-    reference = analysis._local_max_errors_numpy(design, some, "edges", EDGE_POINTS)
+    reference = local_max_errors(design, some, "edges", EDGE_POINTS, backend="numpy")
     diff = max(
         relative_difference(edge_map.max_position_error[some_where], reference.max_position_error),
         relative_difference(
@@ -219,7 +227,7 @@ def bench_robot(name: str, quick: bool) -> None:
     )
 
     # Single-pose latency of the node's compute path.
-    evaluator = single_pose.SinglePoseEvaluator(design)
+    evaluator = SinglePoseEvaluator(design)
     poses, _ = map_nodes(corner_map, 2000, seed=4)
     for pose in poses[:50]:
         evaluator.evaluate(*pose)
@@ -244,17 +252,18 @@ def bench_robot(name: str, quick: bool) -> None:
     # Informational: the numpy fallback and the Newton step counts.
     sample, _ = map_nodes(corner_map, 5000 if quick else 20000, seed=5)
     seconds, _ = best_time(
-        lambda: analysis._local_max_errors_numpy(design, sample, "corners", EDGE_POINTS), 1
+        lambda: local_max_errors(design, sample, "corners", EDGE_POINTS, backend="numpy"), 1
     )
     report(
         "info",
         f"{name}: numpy fallback corners {len(sample) / seconds:,.0f} poses/s = "
         f"{len(sample) / seconds / baseline_rate:.0f}x baseline ({len(sample)} poses)",
     )
-    if _kernels.AVAILABLE:
-        compiled.NEWTON_STATS[:] = 0
-        analysis.local_max_errors(design, sample[:2000], "edges", EDGE_POINTS)
-        steps = compiled.NEWTON_STATS
+    if compiled_available():
+        backend = select_backend("edges")
+        backend.NEWTON_STATS[:] = 0
+        local_max_errors(design, sample[:2000], "edges", EDGE_POINTS)
+        steps = backend.NEWTON_STATS
         report(
             "info",
             f"{name}: Newton steps per solve: corners {steps[0] / steps[1]:.2f} (from X0 + J dq),"
@@ -279,7 +288,7 @@ def memory_child() -> None:
     design = load_design("paper-3prr")
     area = abs(polygon_area(design.workspace.vertices))
     step = float(np.sqrt(area / MEMORY_POSES)) * 0.995
-    single_pose.SinglePoseEvaluator(design)  # load the kernel before "after imports"
+    SinglePoseEvaluator(design)  # load the kernel before "after imports"
     before = peak_rss_mb()
     started = time.perf_counter()
     error_map = compute_error_map(design, PHI, step)
@@ -331,8 +340,8 @@ def main() -> int:
     started = time.perf_counter()
     report("machine", machine_line())
     load_started = time.perf_counter()
-    single_pose.SinglePoseEvaluator(load_design(ROBOTS[0]), "edges")  # compile or load the kernel
-    if _kernels.AVAILABLE:
+    SinglePoseEvaluator(load_design(ROBOTS[0]), "edges")  # compile or load the kernel
+    if compiled_available():
         ready = time.perf_counter() - load_started
         report("info", f"compiled kernel ready in {ready:.1f} s (first call: cache load/compile)")
     else:

@@ -7,6 +7,8 @@ find_package(std_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/ErrorMap.msg"
+  "msg/ErrorMapRequest.msg"
   "msg/PoseError.msg"
   "srv/ComputeErrorMap.srv"
   "srv/ComputePoseErrors.srv"

@@ -9,11 +9,11 @@ import yaml
 from parerr_ros.accuracy import (
     DesignError,
     Status,
+    builtin_robots,
     design_from_mapping,
     load_design,
     local_max_errors,
 )
-from parerr_ros.accuracy.design import builtin_robots
 
 
 def _paper_mapping(name="paper_3prr"):

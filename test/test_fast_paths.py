@@ -10,20 +10,33 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_kinematics import _actuated_prismatic_rpr, _mixed_design
+from test_kinematics import actuated_prismatic_rpr, mixed_design
 
-from parerr_ros.accuracy import Status, _kernels, kinematics, load_design
-from parerr_ros.accuracy import compiled as compiled_path
-from parerr_ros.accuracy.analysis import _local_max_errors_numpy, local_max_errors
-from parerr_ros.accuracy.compiled import local_max_errors_compiled
-from parerr_ros.accuracy.errormap import compute_error_map
-from parerr_ros.accuracy.single_pose import PoseResult, SinglePoseEvaluator
+from parerr_ros.accuracy import (
+    PoseResult,
+    SinglePoseEvaluator,
+    Status,
+    compiled_available,
+    kinematics,
+    load_design,
+    local_max_errors,
+    select_backend,
+)
 from parerr_ros.accuracy.workspace import grid_points
+from parerr_ros.maps import compute_error_map
 
 DATA = Path(__file__).parent / "data"
 ROOT = Path(__file__).resolve().parents[1]
 
-needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba missing or disabled")
+needs_numba = pytest.mark.skipif(not compiled_available(), reason="numba missing or disabled")
+
+
+def local_max_errors_compiled(design, poses, method, edge_points):
+    return local_max_errors(design, poses, method, edge_points, backend="compiled")
+
+
+def local_max_errors_numpy(design, poses, method, edge_points):
+    return local_max_errors(design, poses, method, edge_points, backend="numpy")
 
 
 def _grid_poses(design, phi, step, stretch=1.0):
@@ -141,7 +154,7 @@ def _assert_same_record(record, expected, design):
 def test_compiled_matches_numpy_on_the_paper_robots(paper_design, phi, method, edge_points):
     poses = _grid_poses(paper_design, phi, 0.02)
     fast = local_max_errors_compiled(paper_design, poses, method, edge_points)
-    reference = _local_max_errors_numpy(paper_design, poses, method, edge_points)
+    reference = local_max_errors_numpy(paper_design, poses, method, edge_points)
     assert (reference.status == Status.OK).sum() > 50
     _assert_same(paper_design, fast, reference, poses)
 
@@ -150,7 +163,7 @@ def test_compiled_matches_numpy_on_the_paper_robots(paper_design, phi, method, e
 def test_compiled_matches_numpy_with_21_edge_points(paper_design):
     poses = _grid_poses(paper_design, 0.0, 0.05)
     fast = local_max_errors_compiled(paper_design, poses, "edges", 21)
-    reference = _local_max_errors_numpy(paper_design, poses, "edges", 21)
+    reference = local_max_errors_numpy(paper_design, poses, "edges", 21)
     _assert_same(paper_design, fast, reference, poses)
 
 
@@ -159,14 +172,14 @@ def test_compiled_matches_numpy_with_21_edge_points(paper_design):
 @pytest.mark.parametrize("method", ["corners", "edges", "auto"])
 def test_compiled_matches_numpy_on_every_leg_kind(which, method):
     design = {
-        "mixed": _mixed_design,
-        "rpr-prismatic": _actuated_prismatic_rpr,
+        "mixed": mixed_design,
+        "rpr-prismatic": actuated_prismatic_rpr,
         "synthetic-pos": lambda: load_design(DATA / "synthetic_edge_pos.yaml"),
         "synthetic-ori": lambda: load_design(DATA / "synthetic_edge_ori.yaml"),
     }[which]()
     poses = _grid_poses(design, design.orientations[0], 0.01)
     fast = local_max_errors_compiled(design, poses, method, 7)
-    reference = _local_max_errors_numpy(design, poses, method, 7)
+    reference = local_max_errors_numpy(design, poses, method, 7)
     assert (reference.status == Status.OK).sum() > 10
     # eps up to 3 mm (synthetic designs): some boxes reach a Type 2 singularity.
     _assert_same(design, fast, reference, poses, strict=False)
@@ -180,7 +193,7 @@ def test_compiled_matches_numpy_outside_the_workspace(paper_design):
     poses[::97, 0] = np.nan
     poses[5::101, 2] = np.inf
     fast = local_max_errors_compiled(paper_design, poses, "auto", 21)
-    reference = _local_max_errors_numpy(paper_design, poses, "auto", 21)
+    reference = local_max_errors_numpy(paper_design, poses, "auto", 21)
     assert len(set(reference.status.tolist())) >= 3
     _assert_same(paper_design, fast, reference, poses, strict=False)
 
@@ -188,7 +201,7 @@ def test_compiled_matches_numpy_outside_the_workspace(paper_design):
 @needs_numba
 def test_threads_give_identical_results(monkeypatch, prr):
     poses = _grid_poses(prr, 0.0, 0.004)
-    assert len(poses) > 4 * compiled_path.THREAD_BLOCK_POSES
+    assert len(poses) > 4 * select_backend("auto", "compiled").THREAD_BLOCK_POSES
     monkeypatch.setenv("PARERR_THREADS", "1")
     one = local_max_errors(prr, poses, "auto")
     monkeypatch.setenv("PARERR_THREADS", "3")
@@ -201,7 +214,7 @@ def test_threads_give_identical_results(monkeypatch, prr):
 def test_threads_work_in_a_forked_child(prr):
     """A forked child (multiprocessing workers) gets its own thread pool."""
     poses = _grid_poses(prr, 0.0, 0.005)
-    assert len(poses) > 4 * compiled_path.THREAD_BLOCK_POSES
+    assert len(poses) > 4 * select_backend("auto", "compiled").THREAD_BLOCK_POSES
     expected = local_max_errors(prr, poses, "corners").max_position_error
     reader, writer = os.pipe()
     pid = os.fork()
@@ -218,14 +231,14 @@ def test_threads_work_in_a_forked_child(prr):
 
 @pytest.mark.parametrize("compiled", [True, False])
 def test_single_pose_evaluator_gives_the_record_of_local_max_errors(paper_design, compiled):
-    if compiled and not _kernels.AVAILABLE:
+    if compiled and not compiled_available():
         pytest.skip("numba missing or disabled")
     poses = _grid_poses(paper_design, math.radians(10.0), 0.03, stretch=1.3)[:120]
     poses = np.vstack([poses, [[np.nan, 0.0, 0.0], [0.0, 0.0, 0.0]]])
-    evaluator = SinglePoseEvaluator(paper_design, "auto", 21)
-    if not compiled:
-        evaluator.compiled = False
-    reference = (local_max_errors_compiled if compiled else _local_max_errors_numpy)(
+    evaluator = SinglePoseEvaluator(
+        paper_design, "auto", 21, backend="compiled" if compiled else "numpy"
+    )
+    reference = (local_max_errors_compiled if compiled else local_max_errors_numpy)(
         paper_design, poses, "auto", 21
     )
     statuses = set()
@@ -243,8 +256,7 @@ def test_single_pose_evaluator_gives_the_record_of_local_max_errors(paper_design
 @needs_numba
 def test_single_pose_evaluator_paths_agree(rpr):
     fast = SinglePoseEvaluator(rpr, "edges", 21)
-    slow = SinglePoseEvaluator(rpr, "edges", 21, warm_up=False)
-    slow.compiled = False
+    slow = SinglePoseEvaluator(rpr, "edges", 21, warm_up=False, backend="numpy")
     for x, y in [(0.0, 0.0), (0.1, -0.05), (-0.2, 0.1)]:
         a, b = fast.evaluate(x, y, 0.1), slow.evaluate(x, y, 0.1)
         assert a.status == b.status == Status.OK
@@ -268,12 +280,12 @@ def test_exhaustive_single_pose_uses_numpy(rpr):
 _CHILD = """
 import json, sys
 import numpy as np
-from parerr_ros.accuracy import _kernels, analysis, compiled, load_design
+from parerr_ros.accuracy import compiled_available, load_design, local_max_errors, select_backend
 design = load_design("paper-3prr")
 poses = np.array(json.loads(sys.argv[1]))
-result = analysis.local_max_errors(design, poses, "auto")
-print(json.dumps({"available": _kernels.AVAILABLE,
-                  "compiled": compiled.compiled_kernel_used("auto"),
+result = local_max_errors(design, poses, "auto")
+print(json.dumps({"available": compiled_available(),
+                  "compiled": select_backend("auto").NAME == "compiled",
                   "records": [result.record(i) for i in range(len(poses))]}))
 """
 
@@ -315,7 +327,7 @@ def test_newton_keeps_shapes_and_broadcasts(prr):
 
 def test_error_map_chunks_do_not_change_the_map(monkeypatch, rpr):
     whole = compute_error_map(rpr, 0.0, 0.02, "auto")
-    monkeypatch.setattr("parerr_ros.accuracy.errormap.CHUNK_POSES", 37)
+    monkeypatch.setattr("parerr_ros.maps.error_map.CHUNK_POSES", 37)
     chunked = compute_error_map(rpr, 0.0, 0.02, "auto")
     np.testing.assert_array_equal(whole.status, chunked.status)
     np.testing.assert_array_equal(whole.max_position_error, chunked.max_position_error)

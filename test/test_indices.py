@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from parerr_ros.accuracy import Status, kinematics, load_design, local_max_errors
-from parerr_ros.accuracy.errormap import compute_error_map
-from parerr_ros.accuracy.indices import (
+from parerr_ros.cli import main
+from parerr_ros.maps import (
     classic_indices,
     compare_summary,
+    compute_error_map,
     format_comparison,
     index_map,
     singularity_grids,
     type1_points,
 )
-from parerr_ros.cli import main
 
 POSES = {
     "paper-3rpr": [(0.0, 0.0), (0.1, 0.05), (-0.15, -0.12), (0.05, 0.2), (0.2, -0.1)],

@@ -17,7 +17,7 @@ def _sample_poses(design, phi, count, seed=0):
     return np.column_stack([gx[inside][pick], gy[inside][pick], np.full(count, phi)])
 
 
-def _mixed_design():
+def mixed_design():
     """One leg of each supported kind, to exercise every code path."""
     return design_from_mapping(
         {
@@ -47,7 +47,7 @@ def _mixed_design():
     )
 
 
-def _actuated_prismatic_rpr():
+def actuated_prismatic_rpr():
     """The classic 3-RPR (actuated leg lengths), platform triangle turned by 60 degrees."""
     return design_from_mapping(
         {
@@ -78,8 +78,8 @@ def any_design(request, rpr, prr):
     return {
         "paper-3rpr": rpr,
         "paper-3prr": prr,
-        "mixed": _mixed_design(),
-        "rpr-prismatic": _actuated_prismatic_rpr(),
+        "mixed": mixed_design(),
+        "rpr-prismatic": actuated_prismatic_rpr(),
     }[request.param]
 
 

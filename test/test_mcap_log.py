@@ -1,4 +1,4 @@
-"""MCAP logging (parerr_ros.mcap_log): files that rosbag2-compatible readers decode exactly.
+"""MCAP logging (parerr_ros.logs): files that rosbag2-compatible readers decode exactly.
 
 Every check compares decoded values with what was written, through two readers that share no
 code with the writer: rosbags (Ternaris, its own CDR and .msg parser) and mcap-ros2-support
@@ -8,6 +8,7 @@ code with the writer: rosbags (Ternaris, its own CDR and .msg parser) and mcap-r
 from __future__ import annotations
 
 import gc
+import json
 import math
 import os
 import shutil
@@ -32,8 +33,8 @@ from rosbags.typesys.msg import normalize_msgtype  # noqa: E402
 
 from parerr_msgs.msg import PoseError  # noqa: E402
 from parerr_msgs.srv import ComputeErrorMap  # noqa: E402
-from parerr_ros import mcap_log  # noqa: E402
-from parerr_ros.mcap_log import (  # noqa: E402
+from parerr_ros import logs  # noqa: E402
+from parerr_ros.logs import (  # noqa: E402
     McapLogWriter,
     TruncatedLogWarning,
     iter_messages,
@@ -241,9 +242,7 @@ def test_rosbags_anyreader_decodes_everything(log):
         # equal to the installed type description's hash = the schema defines the real type.
         for conn in reader.connections:
             if "/srv/" not in conn.msgtype:
-                assert reader.typestore.hash_rihs01(conn.msgtype) == mcap_log.type_hash(
-                    conn.msgtype
-                )
+                assert reader.typestore.hash_rihs01(conn.msgtype) == logs.type_hash(conn.msgtype)
             assert conn.ext.serialization_format == "cdr"
             qos = conn.ext.offered_qos_profiles  # parsed by rosbags from our YAML
             assert len(qos) == 1 and qos[0].reliability.name == "RELIABLE"
@@ -365,7 +364,7 @@ def test_read_log_info(log):
         assert entry["count"] == len(mine)
         assert (entry["first_ns"], entry["last_ns"]) == (mine[0][1], mine[-1][1])
         assert (entry["message_encoding"], entry["schema_encoding"]) == ("cdr", "ros2msg")
-        assert entry["topic_type_hash"] == mcap_log.type_hash(entry["type"])
+        assert entry["topic_type_hash"] == logs.type_hash(entry["type"])
 
 
 def test_iter_service_calls_pairs_requests_and_responses(log):
@@ -478,7 +477,7 @@ def test_killed_process_loses_at_most_the_flush_interval(tmp_path):
         f"""
         import os, signal, time
         from geometry_msgs.msg import Pose2D
-        from parerr_ros.mcap_log import McapLogWriter
+        from parerr_ros.logs import McapLogWriter
         log = McapLogWriter({str(path)!r}, flush_interval_s=0.1)
         for i in range(100):
             log.write("/parerr/commanded_pose_2d", Pose2D(x=float(i)), log_time_ns={T0} + i)
@@ -549,3 +548,187 @@ def test_unclosed_writer_is_finalized_when_dropped(tmp_path):
         warnings.simplefilter("error")
         info = read_log_info(path)
     assert info["complete"] and info["message_count"] == 1
+
+
+# ---------------------------------------------------------------------------------------------
+# Serialized writes, a writer that never blocks, write faults
+# ---------------------------------------------------------------------------------------------
+
+
+class FaultyFile:
+    """A real file whose writes can be made to fail (``fail_with``) or to wait (``gate``)."""
+
+    def __init__(self, path: Path) -> None:
+        self._file = open(path, "wb")  # closed by the log writer
+        self.fail_with: OSError | None = None
+        self.gate: threading.Event | None = None  # writes wait until it is set
+        self.waiting = threading.Event()  # set while a write waits at the gate
+
+    def write(self, data) -> int:
+        if self.gate is not None and not self.gate.is_set():
+            self.waiting.set()
+            self.gate.wait()
+        if self.fail_with is not None:
+            raise self.fail_with
+        return self._file.write(data)
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def flush(self) -> None:
+        if self.fail_with is not None:
+            raise self.fail_with
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def read_with_mcap_ros2(path: Path) -> list:
+    """(topic, raw message record, decoded object) of a finalized file, by mcap-ros2-support."""
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        return [(c.topic, m, obj) for _, c, m, obj in reader.iter_decoded_messages()]
+
+
+def test_write_serialized_logs_the_exact_bytes(tmp_path):
+    from rclpy.serialization import serialize_message
+
+    path = tmp_path / "raw.mcap"
+    sent = [serialize_message(pose_stamped(i)) for i in range(20)]
+    with McapLogWriter(path) as log:
+        log.add_topic("/parerr/commanded_pose", PoseStamped, qos_depth=7)
+        for i, data in enumerate(sent):
+            assert log.write_serialized("/parerr/commanded_pose", data, T0 + i, T0 - i)
+        # An unregistered topic needs its type; a wrong type for a known topic is refused.
+        with pytest.raises(ValueError, match="not registered"):
+            log.write_serialized("/parerr/pose_error", b"\0\1\0\0")
+        with pytest.raises(TypeError, match="logged as geometry_msgs/msg/PoseStamped"):
+            log.write_serialized(
+                "/parerr/commanded_pose", sent[0], type_name="geometry_msgs/Pose2D"
+            )
+        raw_error = serialize_message(pose_error(3))
+        log.write_serialized(
+            "/parerr/pose_error", raw_error, T0 + 99, type_name="parerr_msgs/msg/PoseError"
+        )
+        assert log.topics == {
+            "/parerr/commanded_pose": "geometry_msgs/msg/PoseStamped",
+            "/parerr/pose_error": "parerr_msgs/msg/PoseError",
+        }
+    decoded = read_with_mcap_ros2(path)
+    assert [m.data for _, m, _ in decoded] == [*sent, raw_error]  # byte for byte
+    assert [(m.log_time, m.publish_time) for _, m, _ in decoded[:3]] == [
+        (T0, T0),
+        (T0 + 1, T0 - 1),
+        (T0 + 2, T0 - 2),
+    ]
+    for i, (_, _, obj) in enumerate(decoded[:20]):
+        assert_same(pose_stamped(i), obj)
+    assert_same(pose_error(3), decoded[-1][2])
+
+
+def test_offered_qos_profiles_parse_as_rclpy_policies():
+    """Independent of rosbags: PyYAML reads our text, rclpy's enums give the expected values."""
+    import yaml
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, ReliabilityPolicy
+
+    for depth, reliable, transient_local in ((10, True, False), (1, False, True)):
+        (profile,) = yaml.safe_load(logs.offered_qos_profiles(depth, reliable, transient_local))
+        assert profile == {
+            "history": HistoryPolicy.KEEP_LAST.value,
+            "depth": depth,
+            "reliability": (
+                ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+            ).value,
+            "durability": (
+                DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE
+            ).value,
+            "deadline": {"sec": 0, "nsec": 0},
+            "lifespan": {"sec": 0, "nsec": 0},
+            "liveliness": LivelinessPolicy.AUTOMATIC.value,
+            "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+            "avoid_ros_namespace_conventions": False,
+        }
+
+
+def test_type_hash_is_the_installed_type_description():
+    """The hash comes from rosidl's .json, read here with json instead of through parerr."""
+    share = Path(sys.prefix) / "share"
+    for type_name, file in (
+        ("parerr_msgs/msg/PoseError", "parerr_msgs/msg/PoseError.json"),
+        ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseStamped.json"),
+        ("parerr_msgs/srv/ComputeErrorMap_Request", "parerr_msgs/srv/ComputeErrorMap.json"),
+    ):
+        hashes = json.loads((share / file).read_text())["type_hashes"]
+        expected = next(h["hash_string"] for h in hashes if h["type_name"] == type_name)
+        assert logs.type_hash(type_name) == expected
+    assert logs.type_hash("parerr_msgs/msg/NoSuchType") == ""
+
+
+def test_full_queue_drops_instead_of_blocking(tmp_path):
+    """While the disk hangs, writes return at once; beyond the queue bound they are counted."""
+    stream = FaultyFile(tmp_path / "slow.mcap")
+    log = McapLogWriter(tmp_path / "slow.mcap", stream=stream, chunk_size=1, max_queue_messages=5)
+    log.add_topic("/x", Pose2D)
+    assert log.flush(timeout_s=60)  # the registration is on disk: the thread waits for work
+    stream.gate = threading.Event()
+    release = threading.Timer(60.0, stream.gate.set)  # only if write_serialized ever blocked
+    release.start()
+    try:
+        assert log.write("/x", Pose2D(x=0.0))  # the writer thread takes it and hangs in write()
+        assert stream.waiting.wait(30.0)
+        accepted = [log.write("/x", Pose2D(x=float(i))) for i in range(1, 21)]
+        assert not stream.gate.is_set(), "write() blocked until the safety timer fired"
+    finally:
+        stream.gate.set()
+        release.cancel()
+    assert accepted == [True] * 5 + [False] * 15
+    assert (log.dropped, log.message_count) == (15, 6)
+    log.close()
+    assert log.error is None and log.dropped == 15
+    assert [obj.x for _, _, obj in read_with_mcap_ros2(tmp_path / "slow.mcap")] == [
+        float(i) for i in range(6)
+    ]
+
+
+@pytest.mark.parametrize("errno_code", [28, 5])  # ENOSPC, EIO
+def test_write_fault_never_reaches_the_caller(tmp_path, errno_code):
+    """A full disk: the caller goes on, the error is recorded, the flushed part stays readable."""
+    path = tmp_path / "full.mcap"
+    stream = FaultyFile(path)
+    log = McapLogWriter(path, stream=stream, chunk_size=4096, flush_interval_s=60)
+    for i in range(100):
+        assert log.write("/parerr/pose_error", pose_error(i), log_time_ns=T0 + i)
+    assert log.flush(timeout_s=60)
+    stream.fail_with = OSError(errno_code, os.strerror(errno_code))
+    for i in range(100, 200):
+        log.write("/parerr/pose_error", pose_error(i), log_time_ns=T0 + i)  # does not raise
+    assert log.flush(timeout_s=60)  # the thread met the fault and stopped
+    assert isinstance(log.error, OSError) and log.error.errno == errno_code
+    assert log.write("/parerr/pose_error", pose_error(200)) is False
+    assert log.dropped == 101  # every message after the last good flush
+    log.close()  # finalizing fails too, silently
+    log.close()
+    assert log.closed and log.error.errno == errno_code
+
+    with pytest.warns(TruncatedLogWarning):
+        got = list(iter_messages(path))
+    assert [m.log_time_ns for m in got] == [T0 + i for i in range(100)]
+    fixed = tmp_path / "fixed.mcap"
+    assert recover(path, fixed)["message_count"] == 100
+    with AnyReader([fixed]) as reader:
+        assert reader.message_count == 100
+    decoded = read_with_mcap_ros2(fixed)
+    assert_same(pose_error(99), decoded[-1][2])
+
+
+def test_logs_package_imports_no_ros():
+    """logs/ writes and reads CDR bytes; only the convenience calls import rclpy, lazily."""
+    script = (
+        "import sys, parerr_ros.logs\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] in "
+        "('rclpy', 'geometry_msgs', 'parerr_msgs', 'std_msgs')]\n"
+        "assert not bad, bad\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr.decode()

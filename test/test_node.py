@@ -15,8 +15,9 @@ from rclpy.parameter import Parameter
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 from parerr_ros.accuracy import Status, load_design, local_max_errors
-from parerr_ros.accuracy.errormap import compute_error_map
-from parerr_ros.node import AccuracyNode, ConfigError
+from parerr_ros.maps import compute_error_map
+from parerr_ros.ros.node import AccuracyNode
+from parerr_ros.ros.parameters import ConfigError
 
 TIMEOUT = 20.0
 
@@ -158,12 +159,19 @@ def test_diagnostics_follow_the_limits(harness):
         harness.diagnostics.clear()
         for _ in range(3):
             harness.publisher.publish(pose_stamped(*pose, 0.0))
-        wait_until(
-            lambda level=level: any(
-                a.status[0].level == bytes([level]) for a in harness.diagnostics
-            )
-        )
-        status = harness.diagnostics[-1].status[0]
+
+        # Only a period that saw a pose reports the last error ("no commanded pose yet" is
+        # level 0 as well); earlier iterations' periods have other levels.
+        def reported(level=level):
+            for array in list(harness.diagnostics):
+                status = array.status[0]
+                keys = {value.key for value in status.values}
+                if status.level == bytes([level]) and "last max position error [m]" in keys:
+                    return status
+            return None
+
+        wait_until(lambda: reported() is not None)
+        status = reported()
         assert status.hardware_id == "paper-3prr"
         keys = {value.key for value in status.values}
         assert "last max position error [m]" in keys

@@ -22,7 +22,6 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.executors import SingleThreadedExecutor
 from rosbags.highlevel import AnyReader
-from rosbags.typesys.msg import normalize_msgtype
 
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap
@@ -190,7 +189,8 @@ def check_log_with_rosbags(log: Path, received: dict[int, PoseError], response) 
         assert types["/parerr/pose_error"] == "parerr_msgs/msg/PoseError"
         for connection, _, raw in reader.messages():
             counts[connection.topic] = counts.get(connection.topic, 0) + 1
-            message = reader.typestore.deserialize_cdr(raw, normalize_msgtype(connection.msgtype))
+            # A user's first loop: every channel decodes with the plain API.
+            message = reader.deserialize(raw, connection.msgtype)
             if connection.topic == "/parerr/pose_error":
                 original = received[message.header.stamp.nanosec]
                 assert message.status == original.status
@@ -202,7 +202,12 @@ def check_log_with_rosbags(log: Path, received: dict[int, PoseError], response) 
                 np.testing.assert_array_equal(
                     message.position_worst_joint_errors, original.position_worst_joint_errors
                 )
+            elif connection.topic.endswith("compute_error_map/request"):
+                assert connection.msgtype == "parerr_msgs/msg/ErrorMapRequest"
+                assert message.call_id == 1
             elif connection.topic.endswith("compute_error_map/response"):
+                assert connection.msgtype == "parerr_msgs/msg/ErrorMap"
+                assert message.call_id == 1
                 assert message.n_ok == response.n_ok
                 np.testing.assert_array_equal(
                     message.max_position_error, response.max_position_error
@@ -216,11 +221,13 @@ def check_log_with_rosbags(log: Path, received: dict[int, PoseError], response) 
 def check_log_with_mcap_ros2(log: Path, received: dict[int, PoseError]) -> None:
     poses = 0
     errors = 0
+    topics = set()
     with log.open("rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
         for schema, channel, _, message in reader.iter_decoded_messages():
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            topics.add(channel.topic)
             if channel.topic == "/commanded_pose":
                 poses += 1
                 assert message.header.frame_id == "stage"
@@ -230,6 +237,8 @@ def check_log_with_mcap_ros2(log: Path, received: dict[int, PoseError]) -> None:
                 np.testing.assert_equal(message.max_position_error, original.max_position_error)
                 assert message.status_detail == original.status_detail
     assert (poses, errors) == (POSES, POSES)
+    # Every channel decoded, the map's request and answer included.
+    assert {"/parerr/compute_error_map/request", "/parerr/compute_error_map/response"} <= topics
 
 
 def test_sigterm_finalizes_the_log(tmp_path, client):
@@ -280,8 +289,8 @@ def test_existing_log_is_not_overwritten(tmp_path):
 
 def test_call_map_and_replay_against_a_running_node(tmp_path, client, prr):
     """`parerr call-map` saves what the service computed; `parerr replay` feeds a node a log."""
-    from parerr_ros.accuracy.errormap import compute_error_map
-    from parerr_ros.mcap_log import McapLogWriter
+    from parerr_ros.logs import McapLogWriter
+    from parerr_ros.maps import compute_error_map
 
     log = tmp_path / "recorded.mcap"
     with McapLogWriter(log) as writer:

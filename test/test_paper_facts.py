@@ -7,8 +7,8 @@ import pytest
 from scipy.optimize import brentq
 
 from parerr_ros.accuracy import Status, kinematics
-from parerr_ros.accuracy.errormap import compute_error_map
-from parerr_ros.accuracy.workspace import _distance_to_segment
+from parerr_ros.accuracy.workspace import distance_to_segment
+from parerr_ros.maps import compute_error_map
 
 TEN_DEG = math.radians(10.0)
 
@@ -83,7 +83,7 @@ def _distance_to_boundary(prr, error_map):
     gx, gy = np.meshgrid(error_map.xs, error_map.ys)
     vertices = prr.workspace.vertices
     return np.min(
-        [_distance_to_segment(gx, gy, *vertices[i], *vertices[(i + 1) % 3]) for i in range(3)],
+        [distance_to_segment(gx, gy, *vertices[i], *vertices[(i + 1) % 3]) for i in range(3)],
         axis=0,
     )
 

@@ -8,13 +8,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from parerr_ros import progress
 from parerr_ros.accuracy import Status
-from parerr_ros.accuracy import errormap as errormap_module
-from parerr_ros.accuracy.errormap import compute_error_map
-from parerr_ros.accuracy.indices import index_map
-from parerr_ros.cli import main
-from parerr_ros.plotting import save_compare_png, save_map_png
+from parerr_ros.cli import main, progress
+from parerr_ros.maps import compute_error_map, index_map
+from parerr_ros.maps import error_map as errormap_module
+from parerr_ros.plots import save_compare_png, save_map_png
 
 
 def rgb(path):
@@ -188,10 +186,10 @@ def test_map_cli_progress_on_a_terminal(tmp_path, capsys, monkeypatch, prr):
     original = errormap_module.compute_error_map
 
     def spy(*args, **kwargs):
-        calls.append(errormap_module.CHUNK_POSES)
+        calls.append(kwargs.get("chunk_poses") or errormap_module.CHUNK_POSES)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr("parerr_ros.cli.compute_error_map", spy)
+    monkeypatch.setattr("parerr_ros.cli.offline.compute_error_map", spy)
     argv = ["map", "--robot", "paper-3prr", "--phi-deg", "0", "--step", "0.004"]
     assert main([*argv, "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err

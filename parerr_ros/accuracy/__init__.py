@@ -1,10 +1,9 @@
 """ROS-free numerical core of parerr: designs, kinematics and local maximum errors.
 
-Imports numpy and scipy only (PyYAML lazily, when a design file is read), so it can be used
-and tested without ROS 2.
+Imports numpy and scipy only (numba optionally, PyYAML lazily when a design file is read), so
+it can be used and tested without ROS 2.
 """
 
-from .analysis import MethodUsed, PoseErrors, Status, local_max_errors
 from .design import (
     METHODS,
     DesignError,
@@ -13,7 +12,14 @@ from .design import (
     design_from_mapping,
     load_design,
 )
-from .single_pose import PoseResult, SinglePoseEvaluator
+from .methods import (
+    compiled_available,
+    local_max_errors,
+    resolve_method,
+    select_backend,
+)
+from .results import MethodUsed, PoseErrors, PoseResult, Status
+from .single_pose import SinglePoseEvaluator
 
 __all__ = [
     "METHODS",
@@ -21,11 +27,14 @@ __all__ = [
     "MethodUsed",
     "PoseErrors",
     "PoseResult",
-    "SinglePoseEvaluator",
     "RobotDesign",
+    "SinglePoseEvaluator",
     "Status",
     "builtin_robots",
+    "compiled_available",
     "design_from_mapping",
     "load_design",
     "local_max_errors",
+    "resolve_method",
+    "select_backend",
 ]

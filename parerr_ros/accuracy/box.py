@@ -1,4 +1,6 @@
-"""Points of the input-error bounding box, in units of eps (each coordinate in [-1, 1]).
+"""The input-error bounding box: its points, in units of eps (each coordinate in [-1, 1]),
+and the direct kinematics at them (:func:`solve_box`, used by the numpy backend and by the
+exhaustive check).
 
 The box is q_i in [q_i0 - eps_i, q_i0 + eps_i]. Its 8 corners are the extrema of the fourth
 kind; its 12 edges carry the maxima of the third kind (paper, section II).
@@ -7,8 +9,15 @@ kind; its 12 edges carry the maxima of the third kind (paper, section II).
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import numpy as np
+
+from . import kinematics
+from .design import RobotDesign
+
+#: Largest number of (pose, box point) direct-kinematics solves done in one numpy batch.
+BATCH_SOLVES = 200_000
 
 
 def box_corners() -> np.ndarray:
@@ -47,3 +56,58 @@ def box_grid(points_per_axis: int) -> np.ndarray:
     """A full grid through the box (faces and interior), (points_per_axis ** 3, 3)."""
     axis = np.linspace(-1.0, 1.0, points_per_axis)
     return np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+@dataclass
+class BoxSolution:
+    """Direct-kinematics solutions at box points for n poses."""
+
+    poses: np.ndarray  # (n, M, 3)
+    converged: np.ndarray  # (n, M)
+    a_matrix: np.ndarray  # (n, M, 3, 3)
+    b_diagonal: np.ndarray  # (n, M, 3)
+
+
+def solve_box(
+    design: RobotDesign,
+    nominal: np.ndarray,
+    q0: np.ndarray,
+    jacobian: np.ndarray,
+    unit_points: np.ndarray,
+    *,
+    with_jacobians: bool = False,
+) -> BoxSolution:
+    """Direct kinematics at q0 + eps * u for every nominal pose and box point u.
+
+    Newton starts from the first-order prediction X0 + J dq, which keeps it in the nominal
+    assembly mode and converges in two or three steps.
+
+    Args:
+        nominal: (n, 3) poses; q0: (n, 3) joints; jacobian: (n, 3, 3) J at the nominal poses;
+        unit_points: (M, 3) box points in units of eps.
+    """
+    dq = unit_points * design.eps  # (M, 3)
+    q = q0[:, None, :] + dq
+    predicted = nominal[:, None, :] + np.einsum("nij,mj->nmi", jacobian, dq)
+    solved, converged = kinematics.direct_kinematics_newton(design, q, predicted)
+    # A solution far from the first-order prediction left the nominal assembly mode.
+    first_order = _pose_distance(design, predicted, nominal[:, None, :])
+    deviation = _pose_distance(design, solved, predicted)
+    converged &= deviation <= 0.5 * first_order + 1e-12
+    a_matrix = b_diagonal = None
+    if with_jacobians:
+        _, a_matrix, b_diagonal = kinematics.constraint_jacobians(design, solved, q)
+    return BoxSolution(solved, converged, a_matrix, b_diagonal)
+
+
+def _pose_distance(design: RobotDesign, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    offset = a - b
+    return np.hypot(offset[..., 0], offset[..., 1]) + design.platform_scale * np.abs(offset[..., 2])
+
+
+def pose_errors(solved: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position and orientation errors of solutions (n, M, 3) from nominal (n, 3): (n, M) each."""
+    offset = solved - nominal[:, None, :]
+    position = np.hypot(offset[..., 0], offset[..., 1])
+    orientation = np.abs(np.angle(np.exp(1j * offset[..., 2])))
+    return position, orientation

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from . import kinematics
-from .box import box_grid
+from .box import BATCH_SOLVES, box_grid, pose_errors, solve_box
 from .design import RobotDesign
 
 #: Grid points per axis through the box; 11 includes the corners and edge midpoints.
@@ -48,8 +48,6 @@ def exhaustive_max_errors(
     Args:
         nominal: (n, 3) nominal poses; q0: (n, 3) their joints; jacobian: (n, 3, 3) J there.
     """
-    from .analysis import BATCH_SOLVES, pose_errors, solve_box
-
     grid = box_grid(grid_points)
     count = len(nominal)
     position = np.empty((count, len(grid)))

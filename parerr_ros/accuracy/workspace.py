@@ -82,7 +82,7 @@ class PolygonWorkspace:
             with np.errstate(divide="ignore", invalid="ignore"):
                 x_cross = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
             inside ^= crosses & (px < x_cross)
-            near_edge |= _distance_to_segment(px, py, x1, y1, x2, y2) <= BOUNDARY_MARGIN
+            near_edge |= distance_to_segment(px, py, x1, y1, x2, y2) <= BOUNDARY_MARGIN
         return inside & ~near_edge
 
     def describe(self) -> str:
@@ -92,7 +92,7 @@ class PolygonWorkspace:
 Workspace = DiskWorkspace | RectangleWorkspace | PolygonWorkspace
 
 
-def _distance_to_segment(px, py, x1, y1, x2, y2):
+def distance_to_segment(px, py, x1, y1, x2, y2):
     """Distance from points (px, py) to the segment (x1, y1)-(x2, y2)."""
     dx, dy = x2 - x1, y2 - y1
     length_sq = dx * dx + dy * dy

@@ -2,7 +2,7 @@
 
 It draws on stderr, and only when both stdout and stderr are terminals, so ``--json`` output,
 pipes, redirections and test runs stay clean. Use it as the ``progress(done, total)`` callback
-of :func:`parerr_ros.accuracy.errormap.compute_error_map`.
+of :func:`parerr_ros.maps.compute_error_map`.
 """
 
 from __future__ import annotations

@@ -13,13 +13,12 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 
-from parerr_msgs.msg import PoseError
+from parerr_msgs.msg import ErrorMap as ErrorMapMessage
+from parerr_msgs.msg import ErrorMapRequest, PoseError
 from parerr_msgs.srv import ComputeErrorMap
 
-from .accuracy import PoseErrors, Status
-from .accuracy.analysis import MethodUsed
-from .accuracy.errormap import OUTSIDE, ErrorMap
-from .accuracy.single_pose import PoseResult, SinglePoseEvaluator
+from ..accuracy import MethodUsed, PoseErrors, PoseResult, SinglePoseEvaluator, Status
+from ..maps import ErrorMap
 
 #: Largest deviation of a commanded quaternion from a pure rotation about z that is accepted.
 QUATERNION_TOLERANCE = 1e-6
@@ -39,36 +38,49 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, 
         return math.nan, f"orientation quaternion is not normalised (|q| = {norm:.6g})"
     if math.hypot(x, y) / norm > QUATERNION_TOLERANCE:
         return math.nan, "orientation quaternion is not a rotation about z (platform tilted)"
-    return 2.0 * math.atan2(z, w), ""
+    return wrap_angle(2.0 * math.atan2(z, w)), ""
 
 
 def wrap_angle(angle: float) -> float:
-    """Angle in (-pi, pi]."""
-    return math.atan2(math.sin(angle), math.cos(angle))
+    """Angle in (-pi, pi]; an angle already inside is returned unchanged (bit for bit)."""
+    if -math.pi < angle <= math.pi:
+        return angle
+    wrapped = math.remainder(angle, 2.0 * math.pi)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+def commanded_pose(message) -> tuple[float, float, float, str]:
+    """``(x, y, phi, reason)`` of a ``PoseStamped`` or ``Pose2D``; reason "" when usable."""
+    if isinstance(message, PoseStamped):
+        position, quaternion = message.pose.position, message.pose.orientation
+        phi, reason = yaw_from_quaternion(quaternion.x, quaternion.y, quaternion.z, quaternion.w)
+        return position.x, position.y, phi, reason
+    return message.x, message.y, message.theta, ""
+
+
+def evaluate_commanded(
+    evaluator: SinglePoseEvaluator, x: float, y: float, phi: float, reason: str
+) -> PoseResult:
+    """The result of one commanded pose: the evaluator's, or invalid for ``reason``."""
+    if reason:
+        return invalid_result(x, y, phi, reason, evaluator.method)
+    return evaluator.evaluate(x, y, phi)
 
 
 def pose_error_from_message(evaluator: SinglePoseEvaluator, message) -> PoseError:
     """The ``PoseError`` of one commanded ``PoseStamped`` or ``Pose2D`` (header not set).
 
-    This is the node's whole compute path, shared with ``parerr replay --verify``.
+    The same computation as the node's serialized hot path, for ``parerr replay --verify``.
     """
     started = time.perf_counter()
-    if isinstance(message, PoseStamped):
-        position, quaternion = message.pose.position, message.pose.orientation
-        x, y = position.x, position.y
-        phi, reason = yaw_from_quaternion(quaternion.x, quaternion.y, quaternion.z, quaternion.w)
-    else:
-        x, y, phi, reason = message.x, message.y, message.theta, ""
-    if reason:
-        result = invalid_pose_error(x, y, phi, reason, evaluator.method)
-    else:
-        result = fill_pose_result(PoseError(), evaluator.evaluate(x, y, phi))
-    result.computation_time = time.perf_counter() - started
-    return result
+    result = evaluate_commanded(evaluator, *commanded_pose(message))
+    message = fill_pose_error(PoseError(), result)
+    message.computation_time = time.perf_counter() - started
+    return message
 
 
-def fill_pose_result(message: PoseError, result: PoseResult) -> PoseError:
-    """Copy a single-pose result into a ``PoseError`` (header left to the caller)."""
+def fill_pose_error(message: PoseError, result: PoseResult) -> PoseError:
+    """Copy a result into a ``PoseError`` (header left to the caller): the one mapping."""
     message.x, message.y, message.phi = result.x, result.y, result.phi
     message.max_position_error = result.max_position_error
     message.max_orientation_error = result.max_orientation_error
@@ -84,47 +96,36 @@ def fill_pose_result(message: PoseError, result: PoseResult) -> PoseError:
     return message
 
 
-def fill_pose_error(message: PoseError, result: PoseErrors, index: int = 0) -> PoseError:
-    """Copy one pose of a core result into a ``PoseError`` (header left to the caller)."""
-    message.x, message.y, message.phi = (float(v) for v in result.poses[index])
-    message.max_position_error = float(result.max_position_error[index])
-    message.max_orientation_error = float(result.max_orientation_error[index])
-    message.status = int(result.status[index])
-    message.status_detail = result.details.get(index, "")
-    message.method = result.method_description(index)
-    message.position_method = _method_name(result.position_method[index])
-    message.orientation_method = _method_name(result.orientation_method[index])
-    message.nominal_joints = [float(v) for v in result.nominal_joints[index]]
-    message.position_worst_joint_errors = [
-        float(v) for v in result.position_worst_joint_errors[index]
-    ]
-    message.orientation_worst_joint_errors = [
-        float(v) for v in result.orientation_worst_joint_errors[index]
-    ]
-    message.min_singularity_measure = float(result.min_type2_measure[index])
-    return message
+def pose_errors_to_messages(errors: PoseErrors, stamp, elapsed: float) -> list[PoseError]:
+    """One ``PoseError`` per pose of a batch, stamped, with the batch time shared out."""
+    messages = []
+    for index in range(len(errors)):
+        message = fill_pose_error(PoseError(), errors.pose_result(index))
+        message.header.stamp = stamp
+        message.computation_time = elapsed / len(errors)
+        messages.append(message)
+    return messages
 
 
-def invalid_pose_error(x: float, y: float, phi: float, reason: str, method: str) -> PoseError:
-    """A ``PoseError`` for input the core never saw (e.g. a tilted quaternion)."""
-    message = PoseError()
-    message.x, message.y, message.phi = float(x), float(y), float(phi)
-    message.max_position_error = math.nan
-    message.max_orientation_error = math.nan
-    message.status = PoseError.STATUS_INVALID
-    message.status_detail = reason
-    message.method = method
-    message.position_method = message.orientation_method = "none"
-    nan3 = [math.nan] * 3
-    message.nominal_joints = nan3
-    message.position_worst_joint_errors = nan3
-    message.orientation_worst_joint_errors = nan3
-    message.min_singularity_measure = math.nan
-    return message
-
-
-def _method_name(code: int) -> str:
-    return MethodUsed(int(code)).name.lower()
+def invalid_result(x: float, y: float, phi: float, reason: str, method: str) -> PoseResult:
+    """The result for input the core never saw (e.g. a tilted quaternion)."""
+    nan3 = (math.nan, math.nan, math.nan)
+    return PoseResult(
+        x=float(x),
+        y=float(y),
+        phi=float(phi),
+        status=Status.INVALID,
+        status_detail=reason,
+        method=method,
+        position_method=MethodUsed.NONE,
+        orientation_method=MethodUsed.NONE,
+        max_position_error=math.nan,
+        max_orientation_error=math.nan,
+        nominal_joints=nan3,
+        position_worst_joint_errors=nan3,
+        orientation_worst_joint_errors=nan3,
+        min_singularity_measure=math.nan,
+    )
 
 
 def fill_map_response(
@@ -166,6 +167,21 @@ def fill_map_response(
     return response
 
 
+def map_request_message(request: ComputeErrorMap.Request, call_id: int) -> ErrorMapRequest:
+    """The logged form of a map request: its fields and its call id."""
+    return ErrorMapRequest(
+        call_id=call_id, phi=request.phi, resolution=request.resolution, method=request.method
+    )
+
+
+def map_message(response: ComputeErrorMap.Response, call_id: int, header) -> ErrorMapMessage:
+    """The logged form of a map answer: ``ErrorMap`` carries every field of the response."""
+    message = ErrorMapMessage(header=header, call_id=call_id)
+    for field in ComputeErrorMap.Response.get_fields_and_field_types():
+        setattr(message, field, getattr(response, field))
+    return message
+
+
 def error_map_from_response(response: ComputeErrorMap.Response) -> ErrorMap:
     """Rebuild an :class:`ErrorMap` from a service response (inverse of fill_map_response)."""
     shape = (response.height, response.width)
@@ -202,12 +218,16 @@ def _or_nan(value: float | None) -> float:
 
 
 __all__ = [
-    "OUTSIDE",
-    "Status",
+    "commanded_pose",
     "error_map_from_response",
+    "evaluate_commanded",
     "fill_map_response",
     "fill_pose_error",
-    "invalid_pose_error",
+    "invalid_result",
+    "map_message",
+    "map_request_message",
+    "pose_error_from_message",
+    "pose_errors_to_messages",
     "wrap_angle",
     "yaw_from_quaternion",
 ]

@@ -25,12 +25,13 @@ DEMO_POSES = [
 ]
 
 
-def add_demo_command(commands, register) -> None:
+def add_commands(commands) -> dict:
+    """Add demo to the ``parerr`` sub-parsers."""
     demo = commands.add_parser("demo", help="run parerr_node with a demo publisher (make run)")
     demo.add_argument("--params", type=Path, default=Path("config/parerr.yaml"), help="params file")
     demo.add_argument("--log", type=Path, default=Path("out/demo.mcap"), help="MCAP log to write")
     demo.add_argument("--map-resolution", type=float, default=0.005, help="map grid step [m]")
-    register("demo", cmd_demo)
+    return {"demo": cmd_demo}
 
 
 def cmd_demo(args, parser) -> int:
@@ -41,8 +42,9 @@ def cmd_demo(args, parser) -> int:
     from parerr_msgs.msg import PoseError
     from parerr_msgs.srv import ComputeErrorMap
 
-    from .cli import format_map_summary
-    from .conversions import error_map_from_response
+    from ..ros.conversions import error_map_from_response
+    from .log_commands import print_log_info
+    from .output import format_map_summary
 
     if not args.params.is_file():
         parser.error(f"--params {args.params}: no such file")
@@ -102,8 +104,6 @@ def cmd_demo(args, parser) -> int:
         process.send_signal(signal.SIGINT)
         code = process.wait(timeout=20)
     print(f"\nnode stopped with SIGINT (exit code {code}); log {args.log}:")
-    from .ros_cli import print_log_info
-
     print_log_info(args.log)
     return 0 if code == 0 else 1
 

@@ -1,7 +1,6 @@
-"""``parerr`` commands that need ROS 2 or MCAP: call-map, replay, log-info.
+"""``parerr replay`` and ``parerr log-info``: read, republish and verify the node's MCAP logs.
 
-ROS and MCAP modules are imported inside the commands, so the offline commands start fast and
-work without them.
+ROS and MCAP modules are imported inside the commands, so the offline commands start fast.
 """
 
 from __future__ import annotations
@@ -12,37 +11,12 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_SERVICE = "/parerr/compute_error_map"
 POSE_TYPE_NAMES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Pose2D")
 POSE_ERROR_TYPE = "parerr_msgs/msg/PoseError"
 
 
-def add_ros_commands(commands, register) -> None:
-    """Add call-map, replay and log-info to the ``parerr`` sub-parsers."""
-    call = commands.add_parser(
-        "call-map", help="call a running node's compute_error_map service and save the map"
-    )
-    phi = call.add_mutually_exclusive_group(required=True)
-    phi.add_argument("--phi-deg", type=float, help="platform orientation [degrees]")
-    phi.add_argument("--phi", type=float, help="platform orientation [rad]")
-    call.add_argument(
-        "--resolution", type=float, default=0.0, help="grid step [m]; 0 = node default"
-    )
-    call.add_argument(
-        "--method", default="", help="corners|edges|auto|exhaustive; empty = node default"
-    )
-    call.add_argument(
-        "--service", default=DEFAULT_SERVICE, help=f"service name (default {DEFAULT_SERVICE})"
-    )
-    call.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the service")
-    call.add_argument("--out", type=Path, help="folder for errors.npz and summary.json")
-    call.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
-    call.add_argument("--png", action="store_true", help="also draw OUT/map.png (needs --out)")
-    call.add_argument(
-        "--robot", help="design the node runs, for the picture's singular loci (default: by name)"
-    )
-    register("call-map", cmd_call_map)
-
+def add_commands(commands) -> dict:
+    """Add replay and log-info to the ``parerr`` sub-parsers."""
     replay = commands.add_parser(
         "replay", help="republish the commanded poses of an MCAP log, or --verify them"
     )
@@ -75,71 +49,13 @@ def add_ros_commands(commands, register) -> None:
         default=1e-9,
         help="relative tolerance of --verify (default 1e-9)",
     )
-    register("replay", cmd_replay)
 
     info = commands.add_parser(
         "log-info", help="topics, types, counts and time span of an MCAP log"
     )
     info.add_argument("log", type=Path)
     info.add_argument("--json", action="store_true", help="print JSON")
-    register("log-info", cmd_log_info)
-
-    from .demo import add_demo_command
-
-    add_demo_command(commands, register)
-
-
-# ------------------------------------------------------------------------ call-map
-
-
-def cmd_call_map(args, parser) -> int:
-    import rclpy
-
-    from parerr_msgs.srv import ComputeErrorMap
-
-    from .accuracy import load_design
-    from .cli import format_map_summary, print_summary, save_map_outputs
-    from .conversions import error_map_from_response
-
-    if args.png and args.out is None:
-        parser.error("--png needs --out DIR")
-    request = ComputeErrorMap.Request()
-    request.phi = args.phi if args.phi is not None else math.radians(args.phi_deg)
-    request.resolution = args.resolution
-    request.method = args.method
-    rclpy.init()
-    try:
-        node = rclpy.create_node("parerr_call_map")
-        client = node.create_client(ComputeErrorMap, args.service)
-        if not client.wait_for_service(timeout_sec=args.timeout):
-            print(
-                f"parerr: service {args.service} not available after {args.timeout} s "
-                "(is parerr_node running, same ROS_DOMAIN_ID?)",
-                file=sys.stderr,
-            )
-            return 1
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future)
-        response = future.result()
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        rclpy.try_shutdown()
-    if not response.success:
-        print(f"parerr: map refused: {response.message}", file=sys.stderr)
-        return 1
-    error_map = error_map_from_response(response)
-    summary = error_map.summary()
-    written = []
-    if args.out is not None:
-        # The design only matters for the picture's loci; the grids come from the node.
-        design = load_design(args.robot or response.robot) if args.png else None
-        written = save_map_outputs(error_map, summary, design, args.out, args.png)
-    print_summary(summary, args.json, format_map_summary(summary), written)
-    return 0
-
-
-# ------------------------------------------------------------------------ replay
+    return {"replay": cmd_replay, "log-info": cmd_log_info}
 
 
 def _pose_topic(info: dict, wanted: str | None, parser) -> str:
@@ -158,7 +74,7 @@ def _pose_topic(info: dict, wanted: str | None, parser) -> str:
 
 
 def cmd_replay(args, parser) -> int:
-    from .mcap_log import read_log_info
+    from ..logs import read_log_info
 
     if not args.log.is_file():
         parser.error(f"{args.log}: no such file")
@@ -175,7 +91,7 @@ def _republish(args, info: dict, topic: str) -> int:
     import rclpy
     from geometry_msgs.msg import Pose2D, PoseStamped
 
-    from .mcap_log import iter_messages
+    from ..logs import iter_messages
 
     pose_type = next(t["type"] for t in info["topics"] if t["topic"] == topic)
     message_class = PoseStamped if pose_type.endswith("PoseStamped") else Pose2D
@@ -221,10 +137,9 @@ def _republish(args, info: dict, topic: str) -> int:
 
 
 def _verify(args, info: dict, topic: str) -> int:
-    from .accuracy import load_design
-    from .accuracy.single_pose import SinglePoseEvaluator
-    from .conversions import pose_error_from_message
-    from .mcap_log import iter_messages
+    from ..accuracy import SinglePoseEvaluator, load_design
+    from ..logs import iter_messages
+    from ..ros.conversions import pose_error_from_message
 
     recorded = info.get("metadata", {}).get("parerr", {})
     robot = args.robot or recorded.get("robot")
@@ -279,14 +194,11 @@ def _difference(old, new, tolerance: float) -> str:
     return "; ".join(problems)
 
 
-# ------------------------------------------------------------------------ log-info
-
-
 def cmd_log_info(args, parser) -> int:
     if not args.log.is_file():
         parser.error(f"{args.log}: no such file")
     if args.json:
-        from .mcap_log import read_log_info
+        from ..logs import read_log_info
 
         print(json.dumps(read_log_info(args.log), indent=2, default=str))
         return 0
@@ -296,7 +208,7 @@ def cmd_log_info(args, parser) -> int:
 
 def print_log_info(path: Path) -> None:
     """Human-readable summary of a log: topics, types, counts, time span."""
-    from .mcap_log import read_log_info
+    from ..logs import read_log_info
 
     info = read_log_info(path)
     start = info["start_ns"]

@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import MethodUsed, PoseErrors, Status, local_max_errors
-from .design import RobotDesign
-from .workspace import grid_points, grid_shape
+from parerr_ros.accuracy import MethodUsed, PoseErrors, RobotDesign, Status, local_max_errors
+from parerr_ros.accuracy.workspace import grid_points, grid_shape
 
 #: Largest grid (nodes of the bounding box) a map may have: 50 million nodes already need
 #: about 2.4 GB for the result grids alone.
@@ -110,12 +109,15 @@ def compute_error_map(
     method: str | None = None,
     edge_points: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    chunk_poses: int | None = None,
 ) -> ErrorMap:
     """Local maximum errors at every grid node strictly inside the workspace.
 
     Args:
         phi: platform orientation [rad]; step: grid spacing [m] (> 0).
         progress: called as ``progress(done, total)`` after each chunk of poses.
+        chunk_poses: poses per call of the core (default :data:`CHUNK_POSES`); smaller chunks
+            call ``progress`` more often and give the same numbers.
     """
     if not (np.isfinite(step) and step > 0.0):
         raise ValueError(f"step must be a positive number of metres (got {step})")
@@ -140,8 +142,11 @@ def compute_error_map(
     orientation_method = np.zeros(shape, dtype=np.uint8)
     method_used = method or design.analysis.method
     edge_points_used = edge_points or design.analysis.edge_points
-    for start in range(0, len(poses), CHUNK_POSES):
-        chunk = slice(start, start + CHUNK_POSES)
+    size = CHUNK_POSES if chunk_poses is None else int(chunk_poses)
+    if size < 1:
+        raise ValueError(f"chunk_poses must be at least 1 (got {chunk_poses})")
+    for start in range(0, len(poses), size):
+        chunk = slice(start, start + size)
         result: PoseErrors = local_max_errors(design, poses[chunk], method_used, edge_points_used)
         where = (rows[chunk], cols[chunk])
         position[where] = result.max_position_error
@@ -150,7 +155,7 @@ def compute_error_map(
         position_method[where] = result.position_method
         orientation_method[where] = result.orientation_method
         if progress is not None:
-            progress(min(start + CHUNK_POSES, len(poses)), len(poses))
+            progress(min(start + size, len(poses)), len(poses))
     return ErrorMap(
         robot=design.name,
         phi=float(phi),

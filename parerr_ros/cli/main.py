@@ -1,0 +1,57 @@
+"""Entry point of the ``parerr`` command: the parser and the command table.
+
+Each command module contributes its sub-parsers through ``add_commands(commands)``, which returns
+the functions it registers by name; nothing is registered behind the table's back. Commands that
+need ROS 2 or MCAP import them inside the command, so the offline ones start fast.
+
+Interfaces are SI (m, rad); human-readable output shows µm and degrees, labelled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+from ..accuracy import DesignError
+from . import demo, log_commands, node_commands, offline
+
+Command = Callable[[argparse.Namespace, argparse.ArgumentParser], int]
+
+#: Modules whose ``add_commands`` builds the sub-parsers, in ``--help`` order.
+COMMAND_MODULES = (offline, node_commands, log_commands, demo)
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
+    """The ``parerr`` parser and its command table (name -> function)."""
+    parser = argparse.ArgumentParser(
+        prog="parerr",
+        description="Exact local maximum position/orientation errors of 3-DOF planar parallel "
+        "robots under bounded active-joint errors (Briot & Bonev). SI units on every interface "
+        "(m, rad); human output in µm and degrees.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    table: dict[str, Command] = {}
+    for module in COMMAND_MODULES:
+        table.update(module.add_commands(commands))
+    return parser, table
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one ``parerr`` command; returns its exit code (2 = bad input)."""
+    parser, table = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return table[args.command](args, parser)
+    except DesignError as error:
+        print(f"parerr: {error}", file=sys.stderr)
+        return 2
+    except ValueError as error:  # the core's refusals of bad arguments, e.g. a huge grid
+        print(f"parerr: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,233 @@
+"""Read ROS 2 MCAP logs back, including files whose writer was killed.
+
+:func:`read_log_info` (topics, types, counts, time span: what ``ros2 bag info`` shows),
+:func:`iter_messages` (messages deserialized into the real ROS 2 Python types, with
+``rclpy.serialization``, imported when called) and :func:`iter_service_calls` (requests paired
+with their responses). Messages come in file order, which is log-time order whenever
+``log_time_ns`` was left to default.
+
+A file without summary/footer (writer killed, or stopped by a write error) is read
+sequentially: :func:`scan_log` stops at the first incomplete record, and the readers report how
+much they recovered (:class:`TruncatedLogWarning`, ``info["complete"]``/``info["problem"]``). To
+get a file that every tool (``ros2 bag``, rosbags, Foxglove) opens, run
+:func:`~parerr_ros.logs.recover` (``mcap recover`` from the MCAP CLI does the same).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import struct
+import warnings
+from collections.abc import Iterable, Iterator
+from typing import Any, NamedTuple
+
+from mcap.exceptions import McapError
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from .types import MESSAGE_ENCODING, PROFILE, deserialize, message_class, service_topics
+
+
+class TruncatedLogWarning(UserWarning):
+    """A log had no summary/footer (writer killed); only the complete chunks were read."""
+
+
+class LoggedMessage(NamedTuple):
+    """One message read back from a log (unpacks as a 5-tuple)."""
+
+    topic: str
+    type_name: str  # e.g. "geometry_msgs/msg/PoseStamped"
+    log_time_ns: int
+    publish_time_ns: int
+    message: Any  # instance of the ROS 2 Python message class
+
+
+@dataclasses.dataclass
+class LogScan:
+    """What a sequential read (:func:`scan_log`) learnt besides the messages."""
+
+    profile: str = ""
+    library: str = ""
+    complete: bool = False  # footer reached
+    problem: str | None = None
+    schemas: dict[int, Schema] = dataclasses.field(default_factory=dict)
+    channels: dict[int, Channel] = dataclasses.field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
+    message_count: int = 0
+
+
+# What a truncated or torn file raises inside the mcap stream reader: EndOfFile/CRC errors
+# (McapError, ValueError), short reads that break struct unpacking, or garbage lengths.
+_READ_ERRORS = (McapError, ValueError, struct.error, EOFError, MemoryError, IndexError)
+
+
+def scan_log(path: str | os.PathLike[str], result: LogScan) -> Iterator[Message]:
+    """Yield every Message record readable from the start of the file, in file order.
+
+    Sequential on purpose: it is the one read path that works both for finalized files and for
+    files whose writer died (no summary, no footer, possibly half a chunk at the end). Chunk CRCs
+    are checked, so a torn last chunk is dropped instead of yielding garbage.
+    """
+    with open(path, "rb") as stream:
+        reader = StreamReader(stream, validate_crcs=True, record_size_limit=1 << 32)
+        records = reader.records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except _READ_ERRORS as exc:
+                detail = f"{type(exc).__name__}: {exc}".rstrip(": ")
+                result.problem = (
+                    f"log {os.fspath(path)} is incomplete (summary/footer missing: the writer did "
+                    f"not close it; {detail}); recovered {result.message_count} messages from "
+                    "its complete chunks -- run parerr_ros.logs.recover() (or "
+                    "'mcap recover') to write a finalized copy"
+                )
+                return
+            if isinstance(record, Message):
+                result.message_count += 1
+                yield record
+            elif isinstance(record, Schema):
+                result.schemas[record.id] = record
+            elif isinstance(record, Channel):
+                result.channels[record.id] = record
+            elif isinstance(record, Metadata):
+                result.metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Header):
+                if record.profile != PROFILE:
+                    raise ValueError(f"{path}: MCAP profile {record.profile!r}, not 'ros2'")
+                result.profile, result.library = record.profile, record.library
+            elif isinstance(record, Footer):
+                result.complete = True
+
+
+def read_log_info(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Summary of a log: what ``ros2 bag info`` shows, plus whether the file is complete.
+
+    Returns ``{"path", "profile", "library", "complete", "problem", "message_count", "start_ns",
+    "end_ns", "duration_s", "metadata": {name: {key: value}},
+    "topics": [{"topic", "type", "count", "first_ns", "last_ns",
+    "message_encoding", "schema_encoding", "offered_qos_profiles", "topic_type_hash"}]}``, topics
+    sorted by name (topics without messages have count 0 and ``None`` times).
+    ``start_ns``/``end_ns`` are the first/last log times (``None`` for an empty log). For a file
+    whose writer died, ``complete`` is False and ``problem`` says what was recovered (and a
+    :class:`TruncatedLogWarning` is issued).
+    """
+    result = LogScan()
+    stats: dict[int, list[int]] = {}  # channel id -> [count, first, last]
+    for msg in scan_log(path, result):
+        entry = stats.get(msg.channel_id)
+        if entry is None:
+            stats[msg.channel_id] = [1, msg.log_time, msg.log_time]
+        else:
+            entry[0] += 1
+            entry[1] = min(entry[1], msg.log_time)
+            entry[2] = max(entry[2], msg.log_time)
+    if result.problem:
+        warnings.warn(result.problem, TruncatedLogWarning, stacklevel=2)
+    topics = []
+    for channel in result.channels.values():
+        schema = result.schemas.get(channel.schema_id)
+        count, first, last = stats.get(channel.id, [0, None, None])
+        topics.append(
+            {
+                "topic": channel.topic,
+                "type": schema.name if schema else "",
+                "count": count,
+                "first_ns": first,
+                "last_ns": last,
+                "message_encoding": channel.message_encoding,
+                "schema_encoding": schema.encoding if schema else "",
+                "offered_qos_profiles": channel.metadata.get("offered_qos_profiles", ""),
+                "topic_type_hash": channel.metadata.get("topic_type_hash", ""),
+            }
+        )
+    topics.sort(key=lambda t: t["topic"])
+    firsts = [s[1] for s in stats.values()]
+    lasts = [s[2] for s in stats.values()]
+    start = min(firsts) if firsts else None
+    end = max(lasts) if lasts else None
+    return {
+        "path": os.fspath(path),
+        "profile": result.profile,
+        "library": result.library,
+        "complete": result.complete,
+        "problem": result.problem,
+        "message_count": result.message_count,
+        "start_ns": start,
+        "end_ns": end,
+        "duration_s": (end - start) / 1e9 if start is not None and end is not None else 0.0,
+        "topics": topics,
+        "metadata": result.metadata,
+    }
+
+
+def _iter_decoded(
+    path: str | os.PathLike[str], topics: Iterable[str] | None
+) -> Iterator[tuple[str, str, Message, Any]]:
+    """(topic, type_name, raw record, deserialized message) in file order, then the warning."""
+    wanted = None if topics is None else set(topics)
+    result = LogScan()
+    targets: dict[int, tuple[str, str, type] | None] = {}
+    for msg in scan_log(path, result):
+        if msg.channel_id not in targets:
+            channel = result.channels.get(msg.channel_id)
+            if channel is None:
+                raise ValueError(f"{path}: message on unknown channel {msg.channel_id}")
+            target = None
+            if wanted is None or channel.topic in wanted:
+                schema = result.schemas.get(channel.schema_id)
+                if schema is None or channel.message_encoding != MESSAGE_ENCODING:
+                    raise ValueError(f"{path}: topic {channel.topic} is not ROS 2 CDR")
+                target = (channel.topic, schema.name, message_class(schema.name))
+            targets[msg.channel_id] = target
+        target = targets[msg.channel_id]
+        if target is not None:
+            topic, type_name, cls = target
+            yield topic, type_name, msg, deserialize(msg.data, cls)
+    if result.problem:
+        warnings.warn(result.problem, TruncatedLogWarning, stacklevel=3)
+
+
+def iter_messages(
+    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> Iterator[LoggedMessage]:
+    """Yield :class:`LoggedMessage` ``(topic, type_name, log_time_ns, publish_time_ns, message)``
+    for each message (of ``topics`` if given), deserialized into the real ROS 2 Python class.
+
+    File order (log-time order for logs written with default times). A file whose writer died
+    yields what its complete chunks hold and then issues a :class:`TruncatedLogWarning`.
+    Raises :class:`LookupError` for a type whose Python module is not installed.
+    """
+    for topic, type_name, record, message in _iter_decoded(path, topics):
+        yield LoggedMessage(topic, type_name, record.log_time, record.publish_time, message)
+
+
+class ServiceCall(NamedTuple):
+    """One logged service call; ``response`` is None if none was logged (e.g. the node died)."""
+
+    call_id: int
+    request_time_ns: int | None
+    request: Any
+    response_time_ns: int | None
+    response: Any
+
+
+def iter_service_calls(path: str | os.PathLike[str], service: str) -> Iterator[ServiceCall]:
+    """Pair the requests and responses a :class:`McapLogWriter` logged for ``service``.
+
+    Yields :class:`ServiceCall` in call-id order. A request without response has
+    ``response=None``; a response whose request is missing has ``request=None``.
+    """
+    request_topic, response_topic = service_topics(service)
+    calls: dict[int, list[Any]] = {}
+    for topic, _, record, message in _iter_decoded(path, [request_topic, response_topic]):
+        call = calls.setdefault(record.sequence, [None, None, None, None])
+        if topic == request_topic:
+            call[0], call[1] = record.log_time, message
+        else:
+            call[2], call[3] = record.log_time, message
+    for call_id in sorted(calls):
+        yield ServiceCall(call_id, *calls[call_id])

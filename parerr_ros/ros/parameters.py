@@ -1,0 +1,142 @@
+"""The node's parameters: declared up front with descriptions and ranges, read once, validated.
+
+Every parameter is read-only: it is fixed for the node's lifetime, so a runtime ``SetParameters``
+is refused by rclpy with a reason instead of being accepted and ignored. Numeric bounds are
+descriptor ranges (``IntegerRange`` / ``FloatingPointRange``), which rclpy enforces on the
+params file and on ``-p`` overrides; what a range cannot say (a method name, a topic name, a
+design file) is checked here, and every problem is reported in one :class:`ConfigError`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+
+from ..accuracy import DesignError, RobotDesign, load_design, resolve_method
+
+POSE_TYPE_NAMES = ("PoseStamped", "Pose2D")
+
+#: Bounds of the numeric parameters: (low, high), both included.
+BOUNDS = {
+    "edge_points": (2, 201),
+    "map_resolution": (1e-5, 1.0),
+    "qos_depth": (1, 100_000),
+    "position_error_limit": (0.0, 1.0),
+    "orientation_error_limit": (0.0, math.pi),
+    "diagnostics_period": (0.01, 3600.0),
+}
+
+#: name -> (default, description).
+PARAMETERS = {
+    "robot": ("paper-3prr", "built-in design name (parerr robots) or path of a design YAML file"),
+    "method": ("auto", "error method: corners, edges, auto or exhaustive"),
+    "edge_points": (21, "points per input-error box edge, corners included (edges/auto)"),
+    "pose_topic": ("commanded_pose", "topic of the commanded platform poses"),
+    "pose_type": ("PoseStamped", "message type of pose_topic: PoseStamped or Pose2D"),
+    "mcap_path": ("", "MCAP log file to write (empty: no log); must not exist yet"),
+    "map_resolution": (0.005, "default grid step of compute_error_map [m]"),
+    "qos_depth": (1000, "queue depth of the pose subscription and the pose_error publisher"),
+    "position_error_limit": (0.0, "WARN on /diagnostics above this position error [m]; 0 = off"),
+    "orientation_error_limit": (
+        0.0,
+        "WARN on /diagnostics above this orientation error [rad]; 0 = off",
+    ),
+    "diagnostics_period": (1.0, "period of the /diagnostics summary [s]"),
+    "map_frame_id": ("stage", "frame_id of the published error-map images"),
+}
+
+
+class ConfigError(ValueError):
+    """A parameter value the node cannot start with."""
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """The validated parameters (SI units), plus the design that ``robot`` names."""
+
+    robot: str
+    design: RobotDesign
+    method: str
+    edge_points: int
+    pose_topic: str
+    pose_type: str
+    mcap_path: str
+    map_resolution: float
+    qos_depth: int
+    position_error_limit: float
+    orientation_error_limit: float
+    diagnostics_period: float
+    map_frame_id: str
+
+
+def _descriptor(name: str, text: str, default) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=text, read_only=True)
+    if name in BOUNDS:
+        low, high = BOUNDS[name]
+        if isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=low, to_value=high, step=0.0)
+            ]
+        descriptor.description += f" (range {low}..{high})"
+    return descriptor
+
+
+def declare_parameters(node: Node) -> None:
+    """Declare every parameter with its default, description and range.
+
+    Raises:
+        ConfigError: a params file or override value of the wrong type or out of its range
+            (every such problem, each with the parameter's name).
+    """
+    problems = []
+    for name, (default, text) in PARAMETERS.items():
+        try:
+            node.declare_parameter(name, default, _descriptor(name, text, default))
+        except InvalidParameterTypeException:
+            kind = "number" if isinstance(default, float) else type(default).__name__
+            problems.append(f"{name}: must be a {kind} (default {default!r})")
+        except InvalidParameterValueException as error:
+            low, high = BOUNDS[name]
+            reason = str(error).split("Reason: ", 1)[-1]
+            problems.append(f"{name}: must be within {low}..{high} ({reason})")
+    if problems:
+        raise ConfigError("; ".join(problems))
+
+
+def read_settings(node: Node) -> NodeSettings:
+    """The node's settings, or :class:`ConfigError` listing every problem with its field."""
+    values = {name: node.get_parameter(name).value for name in PARAMETERS}
+    problems = []
+    for name, (default, _) in PARAMETERS.items():
+        expected = float if isinstance(default, float) else type(default)
+        value = values[name]
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            values[name] = value = float(value)
+        if not isinstance(value, expected) or isinstance(value, bool):
+            problems.append(f"{name}: must be a {expected.__name__} (got {value!r})")
+    if problems:
+        raise ConfigError("; ".join(problems))
+    if values["pose_type"] not in POSE_TYPE_NAMES:
+        problems.append(f"pose_type: must be PoseStamped or Pose2D (got {values['pose_type']!r})")
+    if not values["pose_topic"]:
+        problems.append("pose_topic: must not be empty")
+    try:
+        values["design"] = design = load_design(values["robot"])
+    except DesignError as error:
+        problems.append(f"robot: {error}")
+    else:
+        try:
+            values["method"], values["edge_points"] = resolve_method(
+                design, values["method"], values["edge_points"]
+            )
+        except ValueError as error:
+            problems.append(f"method/edge_points: {error}")
+    if problems:
+        raise ConfigError("; ".join(problems))
+    return NodeSettings(**values)

@@ -1,0 +1,107 @@
+"""The node's hot path: each commanded pose in, exactly one ``PoseError`` out, logged.
+
+Poses arrive as serialized bytes (a raw subscription) and replies leave as bytes (see
+:mod:`.cdr`): at 1 kHz, building message objects costs more than the analysis. The bytes that
+are published are the bytes that are logged. The log writer only queues them (its own thread
+writes the file), so a slow or failing disk never holds up a reply.
+
+Drops: the subscription keeps the last ``qos_depth`` poses; when the node falls that far
+behind, the middleware overwrites the oldest. Each received pose carries its publisher's
+sequence number, so a gap is a pose that never reached the node: it is counted (per publisher)
+and reported on ``/diagnostics``, instead of vanishing in silence. Every pose that does reach
+the node is answered, so the answers plus the drops account for every commanded pose, and the
+queue (hence the latency) stays bounded by ``qos_depth``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from geometry_msgs.msg import Pose2D, PoseStamped
+from rclpy.node import Node
+
+from parerr_msgs.msg import PoseError
+
+from ..accuracy import SinglePoseEvaluator
+from . import cdr
+from .conversions import evaluate_commanded, yaw_from_quaternion
+from .diagnostics import DiagnosticsState
+from .parameters import NodeSettings
+
+POSE_TYPES = {"PoseStamped": PoseStamped, "Pose2D": Pose2D}
+
+
+class PoseStream:
+    """Subscribes the commanded poses and publishes one ``PoseError`` for each."""
+
+    def __init__(
+        self,
+        node: Node,
+        settings: NodeSettings,
+        evaluator: SinglePoseEvaluator,
+        diagnostics: DiagnosticsState,
+        log=None,
+    ) -> None:
+        self._clock = node.get_clock()
+        self._evaluator = evaluator
+        self._diagnostics = diagnostics
+        self._log = log
+        self._stamped = settings.pose_type == "PoseStamped"
+        self.pose_class = POSE_TYPES[settings.pose_type]
+        self.publisher = node.create_publisher(PoseError, "~/pose_error", settings.qos_depth)
+        self.subscription = node.create_subscription(
+            self.pose_class, settings.pose_topic, self._on_pose, settings.qos_depth, raw=True
+        )
+        self._pose_topic = self.subscription.topic_name
+        self._error_topic = self.publisher.topic_name
+        self._last_sequence: dict[bytes, int] = {}
+
+    def set_log(self, log) -> None:
+        """Log to ``log`` from now on (None: stop logging)."""
+        self._log = log
+
+    def _on_pose(self, raw: bytes, info: dict) -> None:
+        started = time.perf_counter()
+        header, x, y, phi, reason = self._read(raw)
+        result = evaluate_commanded(self._evaluator, x, y, phi, reason)
+        reply = cdr.encode_pose_error(header, result, time.perf_counter() - started)
+        self.publisher.publish(reply)
+        log = self._log
+        if log is not None:
+            now_ns = time.time_ns()
+            received_ns = info.get("received_timestamp") or now_ns
+            log.write_serialized(
+                self._pose_topic, raw, received_ns, info.get("source_timestamp") or received_ns
+            )
+            log.write_serialized(self._error_topic, reply, now_ns, now_ns)
+        self._diagnostics.update(result)
+        self._count_drops(info)
+
+    def _read(self, raw: bytes) -> tuple[bytes, float, float, float, str]:
+        """Header bytes, x, y, phi and why the pose is unusable ("" when it is usable)."""
+        try:
+            if self._stamped:
+                header, (x, y, _, qx, qy, qz, qw) = cdr.read_pose_stamped(raw)
+                phi, reason = yaw_from_quaternion(qx, qy, qz, qw)
+                return header, x, y, phi, reason
+            x, y, phi = cdr.read_pose2d(raw)
+        except cdr.CdrError as error:
+            x = y = phi = math.nan
+            reason = f"malformed commanded pose: {error}"
+        else:
+            reason = ""
+        # Pose2D has no header: the reply is stamped with the receive time.
+        sec, nanosec = divmod(self._clock.now().nanoseconds, 1_000_000_000)
+        return cdr.header_bytes(sec, nanosec), x, y, phi, reason
+
+    def _count_drops(self, info: dict) -> None:
+        sequence = info.get("publication_sequence_number")
+        gid = info.get("publisher_gid")
+        if not sequence or gid is None:
+            return
+        key = gid["data"]
+        last = self._last_sequence.get(key)
+        if last is not None and sequence > last + 1:
+            self._diagnostics.add_dropped(sequence - last - 1)
+        self._last_sequence[key] = sequence if last is None else max(last, sequence)

@@ -1,0 +1,88 @@
+"""The process that computes maps and pose batches for the node, away from its executor thread.
+
+A map takes seconds and a large batch as long; the pose stream must not wait for either. The
+work runs in one spawned process ("spawn": no fork of a process that runs DDS threads) behind a
+:class:`concurrent.futures.ProcessPoolExecutor`, which, unlike ``multiprocessing.Pool``, notices
+a worker that died: the call in flight fails with ``BrokenProcessPool`` instead of hanging, and
+:class:`ComputeWorker` starts a fresh process for the next call.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+__all__ = ["BrokenProcessPool", "ComputeWorker"]
+
+
+class ComputeWorker:
+    """One worker process; :meth:`submit` restarts it when it has died."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._executor: ProcessPoolExecutor | None = None
+        self._start()
+
+    def _start(self) -> None:
+        self._executor = ProcessPoolExecutor(
+            max_workers=1, mp_context=multiprocessing.get_context("spawn")
+        )
+        # The process is created by the first submit; start it now, so the first map does not
+        # pay for its imports.
+        self._submit_ignoring_sigint(int)
+
+    def _submit_ignoring_sigint(self, function: Callable, *args) -> Future:
+        """Submit, with SIGINT ignored while a new worker process may be spawned.
+
+        Ctrl-C in a terminal reaches the whole process group; the node, not its worker, decides
+        how to stop. A spawned worker spends a second or more importing before any of our code
+        runs in it, so it must never see SIGINT: it inherits the ignored disposition through
+        exec (a blocked mask would not do: multiprocessing clears it), and Python then installs
+        no KeyboardInterrupt handler in it. Only the main thread may change signal handlers; in
+        other threads (in-process tests) the worker is spawned as it is.
+        """
+        try:
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except ValueError:
+            return self._executor.submit(function, *args)
+        try:
+            return self._executor.submit(function, *args)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def submit(self, function: Callable, *args) -> Future:
+        """Run ``function(*args)`` in the worker; a dead worker is replaced first.
+
+        A worker that dies during a call fails that call's future with ``BrokenProcessPool``;
+        the next ``submit`` starts a new process.
+        """
+        with self._lock:
+            if self._executor is None:
+                raise RuntimeError("the compute worker is closed")
+            try:
+                return self._submit_ignoring_sigint(function, *args)
+            except BrokenProcessPool:
+                self._executor.shutdown(wait=False, cancel_futures=True)
+                self._start()
+                return self._submit_ignoring_sigint(function, *args)
+
+    def process_ids(self) -> list[int]:
+        """PIDs of the live worker processes (for tests and diagnostics)."""
+        with self._lock:
+            processes = getattr(self._executor, "_processes", None) or {}
+            return [pid for pid, process in processes.items() if process.is_alive()]
+
+    def close(self) -> None:
+        """Stop the worker: a computation still running is abandoned, not waited for."""
+        with self._lock:
+            executor, self._executor = self._executor, None
+        if executor is None:
+            return
+        processes = list((getattr(executor, "_processes", None) or {}).values())
+        for process in processes:
+            process.terminate()
+        executor.shutdown(wait=True, cancel_futures=True)
