@@ -99,6 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
     from .ros_cli import add_ros_commands  # call-map, replay, log-info (ROS/MCAP, lazily)
 
     add_ros_commands(commands, register_command)
+
+    from .studies import command as study_command  # design studies (Dask, lazily at run time)
+
+    study_command.add_arguments(commands.add_parser("study", help="score/optimise designs"))
+    register_command("study", lambda args, parser: study_command.run(args))
     return parser
 
 

@@ -1,0 +1,19 @@
+"""Design studies: score and optimise robot designs over a required workspace, on Dask.
+
+ROS-free; uses the numerical core through its public API only. Modules, one job each:
+
+``spec``      study YAML: parsing and validation (problems named by field path)
+``params``    candidate design mappings from parameter values (field paths, family)
+``scoring``   one design's metrics over the required workspace; feasibility
+``search``    grid, Sobol / Latin hypercube, differential evolution
+``runner``    Dask client and task submission, streaming rows into the table
+``table``     the results table (Parquet), resumable
+``pareto``    Pareto front position vs orientation error, picture
+``report``    best.yaml and summary entries
+``study``     one study run end to end; ``command``: the ``parerr study`` CLI
+"""
+
+from .spec import StudyError, StudySpec, load_study, study_from_mapping
+from .study import run_study
+
+__all__ = ["StudyError", "StudySpec", "load_study", "run_study", "study_from_mapping"]

@@ -1,0 +1,128 @@
+"""``parerr study SPEC.yaml --out DIR``: score and optimise designs over a required workspace."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .spec import StudyError, load_study
+
+DESCRIPTION = """\
+Score candidate designs over a required workspace with the exact local maximum errors, on Dask
+distributed, and pick the best feasible one. SPEC.yaml names the base design, the required
+workspace (region [m], orientations [rad], grid step [m]), the parameters to vary (field paths
+such as legs[*].link_length, or family parameters such as base_radius [m]), the objective,
+the constraints and the search (grid, sobol, lhs or optimize); see config/studies/ and
+docs/studies.md.
+
+Per design: worst and 95th-percentile max position error [m], worst max orientation error
+[rad], fraction of nodes OK, smallest Type 2 singularity measure [1], joint stroke [m or rad].
+Feasible: every node OK and the stroke (plus ±eps) within joints.max_stroke, and the spec's
+constraints.
+
+Writes DIR/results.parquet (one row per design: parameters, metrics [SI], status, reason),
+DIR/best.yaml (best feasible design; use with parerr map --robot DIR/best.yaml),
+DIR/pareto.png and DIR/summary.json. A rerun with the same DIR skips designs already in the
+table; Ctrl-C keeps every finished design. Exit status: 0 done (also when no design is
+feasible), 2 bad spec or arguments, 1 study failure, 130 interrupted.
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``study`` arguments to ``parser``."""
+    parser.description = DESCRIPTION
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("spec", type=Path, metavar="SPEC.yaml", help="study spec (YAML)")
+    parser.add_argument(
+        "--out", type=Path, required=True, metavar="DIR", help="output folder (resumable)"
+    )
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="address of a running Dask scheduler (e.g. tcp://10.0.0.5:8786); "
+        "default: a LocalCluster on this machine",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="LocalCluster worker processes, one thread each (default: one per core)",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print summary.json (SI units) instead of text"
+    )
+
+
+def run(args) -> int:
+    """Run the ``study`` command; returns the exit status."""
+    from .runner import Progress, dask_client
+    from .study import run_study
+    from .table import TableMismatchError
+
+    try:
+        spec = load_study(args.spec)
+    except StudyError as error:
+        print(f"parerr study: {error.one_line()}", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print(f"parerr study: --workers must be >= 1 (got {args.workers})", file=sys.stderr)
+        return 2
+    try:
+        with dask_client(args.scheduler, args.workers) as client:
+            summary = run_study(spec, args.out, client, progress=Progress())
+    except TableMismatchError as error:
+        print(f"parerr study: --out: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("parerr study: interrupted; finished designs are in the table", file=sys.stderr)
+        return 130
+    except OSError as error:
+        print(f"parerr study: {error}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_summary(summary))
+    return 130 if summary["interrupted"] else 0
+
+
+def format_summary(summary: dict) -> str:
+    """Human text: counts, the best and the base design (µm, degrees)."""
+    lines = [
+        f"study {summary['study']}: {summary['n_designs']} designs "
+        f"({summary['n_evaluated']} evaluated now, {summary['n_skipped']} resumed from the table), "
+        f"{summary['n_feasible']} feasible, {summary['n_failed']} failed; "
+        f"{summary['seconds']:.1f} s, {summary['designs_per_second']:.2f} designs/s"
+    ]
+    for key, title in (("base", "base design"), ("best", "best feasible")):
+        entry = summary.get(key)
+        if entry is None:
+            lines.append(f"{title}: none")
+            continue
+        objectives = entry["objectives"]
+        worst = objectives["worst_position_error"]
+        orientation = objectives["worst_orientation_error"]
+        stroke = objectives["stroke"]
+        text = ", ".join(f"{k} = {v:.6g}" for k, v in entry["parameters"].items())
+        lines.append(f"{title}: {text}")
+        lines.append(
+            "    worst max position error "
+            + (f"{worst * 1e6:.3f} µm" if worst is not None else "n/a")
+            + ", worst max orientation error "
+            + (
+                f"{orientation * 180 / 3.141592653589793:.3g} deg"
+                if orientation is not None
+                else "n/a"
+            )
+            + f", nodes OK {objectives['fraction_ok']:.4f}, stroke "
+            + (f"{stroke:.4g}" if stroke is not None else "n/a")
+            + (f"  [{entry['reason']}]" if entry["reason"] else "")
+        )
+    if summary["interrupted"]:
+        lines.append("interrupted: the outputs cover the finished designs")
+    lines.append("wrote " + ", ".join(summary["files"].values()))
+    return "\n".join(lines)

@@ -1,0 +1,188 @@
+"""Running design evaluations on Dask distributed, streaming rows into the results table.
+
+Dask does all the scheduling: a :class:`~distributed.LocalCluster` (one single-threaded
+worker process per core) by default, or an existing cluster by scheduler address. A task is a
+batch of designs (:func:`.scoring.score_batch`); rows are stored as each task finishes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+
+from .params import candidate_mapping, design_id
+from .scoring import ScoringSettings, judge, score_batch
+from .table import ResultsTable
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None) -> Iterator:
+    """A connected ``distributed.Client``, closed (with its LocalCluster) on exit.
+
+    Args:
+        scheduler: address of an existing scheduler (``tcp://host:8786``); None starts a
+            LocalCluster with ``workers`` single-threaded worker processes (None: one per
+            core).
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        client = Client(scheduler, timeout="30s")
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    count = workers or len(os.sched_getaffinity(0))
+    cluster = LocalCluster(
+        n_workers=count,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+        env={"PARERR_THREADS": "1"},
+    )
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+class Progress:
+    """A one-line progress report on stderr (only when stderr is a terminal, or forced)."""
+
+    def __init__(self, enabled: bool | None = None) -> None:
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.started = time.perf_counter()
+        self.done = 0
+        self.total = 0
+
+    def add_total(self, count: int) -> None:
+        self.total += count
+        self._show()
+
+    def advance(self, count: int, feasible: int) -> None:
+        self.done += count
+        self._show(feasible)
+
+    def _show(self, feasible: int | None = None) -> None:
+        if not self.enabled or not self.total:
+            return
+        elapsed = time.perf_counter() - self.started
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        extra = f", {feasible} feasible" if feasible is not None else ""
+        sys.stderr.write(
+            f"\rstudy: {self.done}/{self.total} designs{extra}, {rate:.2f} designs/s, "
+            f"eta {eta:.0f} s   "
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.total:
+            sys.stderr.write("\n")
+
+
+class StudyRunner:
+    """Evaluates candidate designs of one study, skipping those already in the table.
+
+    Args:
+        spec: the :class:`~.spec.StudySpec`; table: its :class:`~.table.ResultsTable`;
+        client: a ``distributed.Client``; progress: a :class:`Progress` (or None);
+        on_rows: called with each finished batch's rows (e.g. by tests, to interrupt).
+    """
+
+    def __init__(
+        self,
+        spec,
+        table: ResultsTable,
+        client,
+        progress: Progress | None = None,
+        on_rows: Callable[[list[dict]], None] | None = None,
+    ) -> None:
+        self.spec = spec
+        self.table = table
+        self.client = client
+        self.progress = progress
+        self.on_rows = on_rows
+        self.study_hash = spec.study_hash()
+        self.settings = ScoringSettings(
+            orientations=spec.orientations,
+            step=spec.step,
+            method=spec.method,
+            edge_points=spec.edge_points,
+        )
+        self.evaluated = 0
+        self.skipped = 0
+        self._stored_before = set(table.rows)
+
+    def judge(self, row: dict) -> tuple[bool, str]:
+        """Feasibility of a row under this study's constraints."""
+        return judge(row, self.spec.constraints)
+
+    def evaluate(
+        self, value_sets: list[dict[str, float]], batch_size: int | None = None
+    ) -> list[dict]:
+        """Rows for parameter value sets (same order), evaluating only designs not yet stored.
+
+        Raises:
+            KeyboardInterrupt: after cancelling the outstanding tasks; every finished row is
+                already in the table.
+        """
+        batch_size = batch_size or self.spec.batch_size
+        canonical = [{k: float(f"{v:.12g}") for k, v in values.items()} for values in value_sets]
+        ids = [design_id(self.study_hash, values) for values in canonical]
+        todo: dict[str, dict] = {}
+        for identifier, values in zip(ids, canonical, strict=True):
+            if identifier in self._stored_before:
+                self._stored_before.discard(identifier)  # count each resumed design once
+                self.skipped += 1
+            elif identifier not in self.table:
+                todo[identifier] = values
+        if todo:
+            self._run(list(todo.items()), batch_size)
+        return [self.table.rows[identifier] for identifier in ids]
+
+    def _run(self, items: list[tuple[str, dict]], batch_size: int) -> None:
+        from distributed import as_completed
+
+        batches = []
+        for start in range(0, len(items), batch_size):
+            chunk = items[start : start + batch_size]
+            batches.append([(i, v, candidate_mapping(self.spec, v)) for i, v in chunk])
+        if self.progress:
+            self.progress.add_total(len(items))
+        futures = {
+            self.client.submit(score_batch, batch, self.settings, pure=False): batch
+            for batch in batches
+        }
+        try:
+            for future in as_completed(list(futures)):
+                batch = futures[future]
+                try:
+                    rows = future.result()
+                except Exception as error:  # noqa: BLE001 - a lost task fails its designs only
+                    reason = f"task failed: {type(error).__name__}: {error}"
+                    rows = [
+                        {"design_id": i, **v, "status": "failed", "reason": reason}
+                        for i, v, _ in batch
+                    ]
+                for row in rows:
+                    row["feasible"], text = self.judge(row)
+                    row["reason"] = text if row["status"] == "ok" else row["reason"]
+                self.table.append(rows)
+                self.evaluated += len(rows)
+                if self.progress:
+                    feasible = sum(1 for row in self.table.rows.values() if row["feasible"])
+                    self.progress.advance(len(rows), feasible)
+                if self.on_rows:
+                    self.on_rows(rows)
+        except BaseException:
+            self.client.cancel(list(futures))
+            raise

@@ -1,0 +1,199 @@
+"""Scoring one design over the required workspace, and judging its feasibility.
+
+:func:`score_batch` is what a Dask task runs: it never raises for a bad design, it returns a
+row whose ``status`` says what happened (``ok``, ``invalid`` or ``failed``) and why.
+Metrics are SI: errors in m and rad, strokes in each joint's unit (m or rad).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import time
+import traceback
+from dataclasses import dataclass
+
+import numpy as np
+
+from parerr_ros.accuracy import DesignError, Status, design_from_mapping, local_max_errors
+from parerr_ros.accuracy.workspace import grid_points
+
+NODE_STATUSES = tuple(status.name.lower() for status in Status)
+
+
+@dataclass(frozen=True)
+class ScoringSettings:
+    """What every candidate is scored on: orientations [rad], grid step [m], method."""
+
+    orientations: tuple[float, ...]
+    step: float
+    method: str
+    edge_points: int | None = None
+
+
+def metric_names(orientation_count: int) -> list[str]:
+    """Names of the numeric columns :func:`score_mapping` returns, in table order."""
+    names = [
+        "worst_position_error",
+        "p95_position_error",
+        "worst_orientation_error",
+        "fraction_ok",
+        "min_singularity_measure",
+        "stroke",
+        "required_stroke",
+    ]
+    names += [f"worst_position_error_o{k}" for k in range(orientation_count)]
+    names += [f"worst_orientation_error_o{k}" for k in range(orientation_count)]
+    for leg in (1, 2, 3):
+        names += [f"stroke_{leg}", f"joint_low_{leg}", f"joint_high_{leg}", f"eps_{leg}"]
+    return names
+
+
+def count_names() -> list[str]:
+    """Integer columns: node count and the count of nodes per core status."""
+    return ["n_nodes", *(f"n_{name}" for name in NODE_STATUSES)]
+
+
+def required_poses(design, settings: ScoringSettings) -> np.ndarray:
+    """Grid nodes strictly inside the design's workspace at every orientation, (N, 3)."""
+    xs, ys, inside = grid_points(design.workspace, settings.step)
+    rows, cols = np.nonzero(inside)
+    blocks = [
+        np.stack([xs[cols], ys[rows], np.full(rows.size, phi)], axis=1)
+        for phi in settings.orientations
+    ]
+    return np.concatenate(blocks) if blocks else np.zeros((0, 3))
+
+
+def joint_span(values: np.ndarray, revolute: bool) -> tuple[float, float]:
+    """Smallest interval [low, high] holding every finite joint value (NaN, NaN if none).
+
+    For a revolute joint the values are angles: the interval is the shortest arc covering
+    them, so a range through ±pi is not reported as nearly 2 pi.
+    """
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return math.nan, math.nan
+    if not revolute:
+        return float(values.min()), float(values.max())
+    angles = np.sort(np.mod(values, 2.0 * math.pi))
+    gaps = np.diff(np.concatenate([angles, angles[:1] + 2.0 * math.pi]))
+    widest = int(np.argmax(gaps))
+    low = float(angles[(widest + 1) % angles.size])
+    width = 2.0 * math.pi - float(gaps[widest])
+    low = math.atan2(math.sin(low), math.cos(low))
+    return low, low + width
+
+
+def score_mapping(mapping: dict, settings: ScoringSettings) -> dict:
+    """Metrics of one design mapping over the required workspace.
+
+    Raises:
+        DesignError: the mapping is not a valid design.
+    """
+    design = design_from_mapping(mapping)
+    poses = required_poses(design, settings)
+    result = local_max_errors(design, poses, settings.method, settings.edge_points)
+    count = len(settings.orientations)
+    per_orientation = len(poses) // max(count, 1)
+    ok = result.status == Status.OK
+    position = np.where(ok, result.max_position_error, np.nan)
+    orientation = np.where(ok, result.max_orientation_error, np.nan)
+    row: dict = {"n_nodes": int(len(poses))}
+    for status in Status:
+        row[f"n_{status.name.lower()}"] = int(np.sum(result.status == status))
+    row["worst_position_error"] = _nanmax(position)
+    row["p95_position_error"] = float(np.percentile(position[ok], 95.0)) if ok.any() else math.nan
+    row["worst_orientation_error"] = _nanmax(orientation)
+    row["fraction_ok"] = float(ok.mean()) if len(ok) else 0.0
+    row["min_singularity_measure"] = _nanmin(np.abs(result.min_type2_measure))
+    for k in range(count):
+        block = slice(k * per_orientation, (k + 1) * per_orientation)
+        row[f"worst_position_error_o{k}"] = _nanmax(position[block])
+        row[f"worst_orientation_error_o{k}"] = _nanmax(orientation[block])
+    strokes, required = [], []
+    for leg_index, leg in enumerate(design.legs):
+        low, high = joint_span(result.nominal_joints[:, leg_index], not leg.actuated_is_prismatic)
+        eps = float(design.eps[leg_index])
+        n = leg_index + 1
+        row[f"stroke_{n}"], row[f"joint_low_{n}"], row[f"joint_high_{n}"] = high - low, low, high
+        row[f"eps_{n}"] = eps
+        strokes.append(high - low)
+        required.append(high - low + 2.0 * eps)
+    row["stroke"] = _nanmax(np.array(strokes))
+    row["required_stroke"] = _nanmax(np.array(required))
+    return row
+
+
+def _nanmax(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(finite.max()) if finite.size else math.nan
+
+
+def _nanmin(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(finite.min()) if finite.size else math.nan
+
+
+def score_batch(batch: list[tuple[str, dict, dict]], settings: ScoringSettings) -> list[dict]:
+    """Score designs ``(design_id, parameter values, mapping)``; one row each, never raises.
+
+    Runs on a Dask worker. The core's own threads are limited to one per task
+    (``PARERR_THREADS=1`` unless the worker's environment sets it), since Dask already runs
+    one task per worker thread.
+    """
+    os.environ.setdefault("PARERR_THREADS", "1")
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    rows = []
+    for identifier, values, mapping in batch:
+        started = time.perf_counter()
+        row = {"design_id": identifier, **values, "status": "ok", "reason": ""}
+        try:
+            row.update(score_mapping(mapping, settings))
+        except DesignError as error:
+            reasons = "; ".join(f"{path}: {why}" for path, why in error.problems)
+            row.update(status="invalid", reason=f"invalid design: {reasons}")
+        except Exception as error:  # noqa: BLE001 - any failure is recorded, not raised
+            last = traceback.extract_tb(error.__traceback__)[-1]
+            row.update(status="failed", reason=f"{type(error).__name__}: {error} ({last.name})")
+        row["seconds"] = time.perf_counter() - started
+        row["worker"] = worker
+        rows.append(row)
+    return rows
+
+
+def judge(row: dict, constraints, labels: dict[str, str] | None = None) -> tuple[bool, str]:
+    """Feasibility of a scored row under the study's constraints, with the reasons if not.
+
+    Args:
+        row: a row from :func:`score_batch`; constraints: a :class:`~.spec.Constraints`.
+    Returns:
+        (feasible, reason text; empty when feasible).
+    """
+    if row.get("status") != "ok":
+        return False, row.get("reason", "") or row.get("status", "")
+    reasons = []
+    fraction = row["fraction_ok"]
+    if not fraction >= constraints.min_fraction_ok:
+        bad = [
+            f"{row[f'n_{name}']} {name}"
+            for name in NODE_STATUSES
+            if name != "ok" and row.get(f"n_{name}", 0)
+        ]
+        reasons.append(
+            f"{row['n_ok']} of {row['n_nodes']} nodes OK ({', '.join(bad)}), "
+            f"below {constraints.min_fraction_ok:g}"
+        )
+    for leg in (1, 2, 3):
+        need = row[f"stroke_{leg}"] + 2.0 * row[f"eps_{leg}"]
+        limit = constraints.max_stroke[leg - 1]
+        if not need <= limit:
+            reasons.append(f"leg {leg} needs a {need:.6g} stroke (incl. ±eps), over {limit:.6g}")
+    for metric, bound in constraints.upper.items():
+        if not row[metric] <= bound:
+            reasons.append(f"{metric} {row[metric]:.6g} > {bound:.6g}")
+    for metric, bound in constraints.lower.items():
+        if not row[metric] >= bound:
+            reasons.append(f"{metric} {row[metric]:.6g} < {bound:.6g}")
+    return not reasons, "; ".join(reasons)

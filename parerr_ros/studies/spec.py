@@ -1,0 +1,392 @@
+"""Study specs: parse and validate the YAML that describes a design study.
+
+Every problem is collected with its field path (``parameters[2].range: ...``) and reported
+together, like design files. All values are SI: m for lengths, rad for angles.
+
+YAML layout (``config/studies/paper_3prr.yaml`` is a full example)::
+
+    name: my-study                  # optional, default: the file name
+    base: paper-3prr                # built-in design name, or a design YAML path (relative to
+                                    # this file); candidates are this design plus overrides
+    workspace:                      # the required workspace every candidate must serve
+      region: {type: disk, radius: 0.2}   # a design workspace mapping; default: the base's
+      orientations: [0.0, 0.1745]   # [rad]; default: the base design's
+      step: 0.005                   # grid step [m] (grid aligned so that (0, 0) is a node)
+    analysis:
+      method: auto                  # corners | edges | auto | exhaustive (default auto)
+      edge_points: 21               # optional; default: the base design's
+    joints:
+      window: placed                # placed: each candidate's joint window is put where its
+                                    # joints need it (limits ignored while scoring);
+                                    # fixed: the candidate's own joint_limits apply
+      max_stroke: 0.76              # longest joint window [m or rad], one value or one per leg;
+                                    # default (placed): the span of the base's joint limits
+    parameters:                     # what varies; each: one of path/family, one of range/values
+      - family: base_radius         # symmetric family parameter (see params.FAMILY)
+        range: [0.25, 0.35]         # [low, high] (SI)
+        points: 5                   # optional: grid values for this parameter
+      - path: legs[*].link_length   # any field path of the design mapping
+        values: [0.40, 0.43]
+        name: link                  # optional column name (default: the path or family)
+    objective: worst_position_error # minimised by the optimizer; ranks "best" (see OBJECTIVES)
+    constraints:                    # a design is feasible only if all of these hold
+      min_fraction_ok: 1.0          # fraction of nodes with status OK (default 1: all)
+      max: {worst_orientation_error: 1.0e-4}   # upper bounds on metrics (SI)
+      min: {min_singularity_measure: 0.01}     # lower bounds on metrics
+    search:
+      strategy: grid                # grid | sobol | lhs | optimize
+      points: 5                     # grid: values per range parameter (default 5)
+      samples: 64                   # sobol / lhs: number of designs (default 64)
+      seed: 0                       # sobol / lhs / optimize
+      maxiter: 30                   # optimize: differential-evolution generations
+      popsize: 10                   # optimize: population = popsize * number of parameters
+      tol: 0.01                     # optimize: relative convergence tolerance
+      include_base: true            # also score the base design itself (default true)
+    batch_size: 4                   # designs per Dask task (the optimizer sends 1 per task)
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from parerr_ros.accuracy import DesignError, builtin_robots, design_from_mapping
+
+from .params import FAMILY, FAMILY_LEG_TYPES, PathError, get_path, parse_path
+from .spec_model import (
+    MAX_NODES,
+    METHODS,
+    METRICS,
+    OBJECTIVES,
+    STRATEGIES,
+    WINDOWS,
+    Constraints,
+    FieldCheck,
+    Parameter,
+    Search,
+    StudyError,
+    StudySpec,
+)
+
+__all__ = ["StudyError", "StudySpec", "load_study", "study_from_mapping"]
+
+
+def load_study(path: str | Path) -> StudySpec:
+    """Read and validate a study YAML file.
+
+    Raises:
+        StudyError: unreadable file or any invalid field (all problems, with field paths).
+    """
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise StudyError([("<file>", f"cannot read YAML: {error}")], str(path)) from error
+    return study_from_mapping(data, source=str(path), folder=path.parent, default_name=path.stem)
+
+
+def study_from_mapping(
+    data: Any, source: str = "study", folder: Path | None = None, default_name: str = "study"
+) -> StudySpec:
+    """Validate a parsed study mapping; ``folder`` resolves a relative ``base`` path.
+
+    Raises:
+        StudyError: listing every problem with its field path.
+    """
+    check = FieldCheck()
+    if not isinstance(data, Mapping):
+        raise StudyError([("<root>", "must be a mapping")], source)
+    known = {"name", "base", "workspace", "analysis", "joints", "parameters", "objective"}
+    check.keys(data, "", known | {"constraints", "search", "batch_size", "description"})
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name.strip():
+        check.fail("name", f"must be a non-empty string (got {name!r})")
+        name = default_name
+    base_text, base = _read_base(data.get("base"), folder, check)
+    region, orientations, step = _read_workspace(data.get("workspace", {}), base, check)
+    method, edge_points = _read_analysis(data.get("analysis", {}), check)
+    window, max_stroke = _read_joints(data.get("joints", {}), base, check)
+    parameters = _read_parameters(data.get("parameters"), base, check)
+    objective = data.get("objective", "worst_position_error")
+    if objective not in OBJECTIVES:
+        check.fail("objective", f"must be one of {', '.join(OBJECTIVES)} (got {objective!r})")
+    constraints = _read_constraints(data.get("constraints", {}), max_stroke, check)
+    search = _read_search(data.get("search", {}), parameters, check)
+    batch_size = check.integer(data.get("batch_size", 4), "batch_size", 1) or 4
+    if check.problems:
+        raise StudyError(check.problems, source)
+    return StudySpec(
+        name=name,
+        source=source,
+        base=base_text,
+        base_mapping=base,
+        region=region,
+        orientations=orientations,
+        step=step,
+        method=method,
+        edge_points=edge_points,
+        window=window,
+        parameters=parameters,
+        objective=objective,
+        constraints=constraints,
+        search=search,
+        batch_size=batch_size,
+    )
+
+
+def _read_base(value: Any, folder: Path | None, check: FieldCheck) -> tuple[str, dict]:
+    import yaml
+
+    if not isinstance(value, str) or not value.strip():
+        check.fail("base", f"required: a built-in design name or a design file (got {value!r})")
+        return "", {}
+    builtins = builtin_robots()
+    path = builtins.get(value) or Path(value)
+    if not path.is_absolute() and value not in builtins and folder is not None:
+        path = folder / path
+    if not path.is_file():
+        names = ", ".join(sorted(builtins))
+        check.fail("base", f"{value!r} is neither a built-in design ({names}) nor a file")
+        return value, {}
+    try:
+        mapping = yaml.safe_load(path.read_text())
+        design_from_mapping(mapping, source=str(path))
+    except yaml.YAMLError as error:
+        check.fail("base", f"cannot read {path}: {error}")
+        return value, {}
+    except DesignError as error:
+        for where, reason in error.problems:
+            check.fail(f"base: {where}", reason)
+        return value, {}
+    return value, mapping
+
+
+def _read_workspace(
+    value: Any, base: dict, check: FieldCheck
+) -> tuple[dict, tuple[float, ...], float]:
+    if not isinstance(value, Mapping):
+        check.fail("workspace", "must be a mapping with region, orientations and step")
+        return {}, (0.0,), 1.0
+    check.keys(value, "workspace", {"region", "orientations", "step"})
+    region = value.get("region", base.get("workspace"))
+    orientations = value.get("orientations", base.get("orientations", [0.0]))
+    step = check.number(value.get("step"), "workspace.step", positive=True) or 1.0
+    if base:
+        trial = {**base, "workspace": region, "orientations": orientations}
+        try:
+            design = design_from_mapping(trial)
+        except DesignError as error:
+            for where, reason in error.problems:
+                if where.startswith("workspace"):
+                    check.fail(where.replace("workspace", "workspace.region", 1), reason)
+                elif where.startswith("orientations"):
+                    check.fail(f"workspace.{where}", reason)
+        else:
+            from parerr_ros.accuracy.workspace import grid_shape
+
+            height, width = grid_shape(design.workspace, step)
+            if height * width > MAX_NODES:
+                check.fail("workspace.step", f"{width} x {height} grid: more than {MAX_NODES}")
+    if not isinstance(orientations, list):
+        orientations = [0.0]
+    numbers = tuple(float(v) for v in orientations if isinstance(v, int | float))
+    return copy.deepcopy(region) if isinstance(region, Mapping) else {}, numbers, step
+
+
+def _read_analysis(value: Any, check: FieldCheck) -> tuple[str, int | None]:
+    if not isinstance(value, Mapping):
+        check.fail("analysis", "must be a mapping")
+        return "auto", None
+    check.keys(value, "analysis", {"method", "edge_points"})
+    method = value.get("method", "auto")
+    if method not in METHODS:
+        check.fail("analysis.method", f"must be one of {', '.join(METHODS)} (got {method!r})")
+    edge_points = None
+    if "edge_points" in value:
+        edge_points = check.integer(value["edge_points"], "analysis.edge_points", 2)
+    return method, edge_points
+
+
+def _read_joints(value: Any, base: dict, check: FieldCheck) -> tuple[str, tuple[float, ...]]:
+    inf3 = (math.inf,) * 3
+    if not isinstance(value, Mapping):
+        check.fail("joints", "must be a mapping")
+        return "placed", inf3
+    check.keys(value, "joints", {"window", "max_stroke"})
+    window = value.get("window", "placed")
+    if window not in WINDOWS:
+        check.fail("joints.window", f"must be placed or fixed (got {window!r})")
+    if "max_stroke" not in value:
+        if window != "placed" or not base:
+            return window, inf3
+        spans = []
+        for leg in base.get("legs", []):
+            low, high = leg.get("joint_limits", [-math.inf, math.inf])
+            spans.append(float(high - low))
+        return window, tuple(spans) if len(spans) == 3 else inf3
+    stroke = value["max_stroke"]
+    if isinstance(stroke, list):
+        if len(stroke) != 3:
+            check.fail("joints.max_stroke", f"must be one number or 3 (got {len(stroke)})")
+            return window, inf3
+        items = [
+            check.number(s, f"joints.max_stroke[{k}]", positive=True) for k, s in enumerate(stroke)
+        ]
+        return window, tuple(s or math.inf for s in items)
+    number = check.number(stroke, "joints.max_stroke", positive=True)
+    return window, (number or math.inf,) * 3
+
+
+def _read_parameters(value: Any, base: dict, check: FieldCheck) -> tuple[Parameter, ...]:
+    if not isinstance(value, list) or not value:
+        check.fail("parameters", "must be a non-empty list of parameters")
+        return ()
+    parameters: list[Parameter] = []
+    leg_types = {leg.get("type") for leg in base.get("legs", [])} if base else set()
+    for index, item in enumerate(value):
+        where = f"parameters[{index}]"
+        if not isinstance(item, Mapping):
+            check.fail(where, "must be a mapping with path or family, and range or values")
+            continue
+        check.keys(item, where, {"path", "family", "range", "values", "points", "name"})
+        parameter = _read_parameter(item, where, base, leg_types, check)
+        if parameter is None:
+            continue
+        if parameter.label in {p.label for p in parameters}:
+            check.fail(where, f"{parameter.label!r} is already a parameter")
+            continue
+        parameters.append(parameter)
+    return tuple(parameters)
+
+
+def _read_parameter(item, where, base, leg_types, check: FieldCheck) -> Parameter | None:
+    if ("path" in item) == ("family" in item):
+        check.fail(where, "needs exactly one of path (a design field) or family")
+        return None
+    kind = "path" if "path" in item else "family"
+    target = item[kind]
+    if kind == "family":
+        if target not in FAMILY:
+            check.fail(f"{where}.family", f"must be one of {', '.join(FAMILY)} (got {target!r})")
+            return None
+        needs = FAMILY_LEG_TYPES.get(target)
+        if base and len(leg_types) != 1:
+            check.fail(f"{where}.family", "family parameters need three legs of one type")
+            return None
+        if base and needs is not None and leg_types != {needs}:
+            check.fail(f"{where}.family", f"{target} applies to {needs} legs only")
+            return None
+    else:
+        try:
+            tokens = parse_path(target)
+            if base:
+                found = get_path(base, tokens)
+                if any(isinstance(v, bool) or not isinstance(v, int | float) for v in found):
+                    raise PathError(f"{target} is not a number in the base design ({found})")
+        except PathError as error:
+            check.fail(f"{where}.path", str(error))
+            return None
+    label = item.get("name", target)
+    if not isinstance(label, str) or not label:
+        check.fail(f"{where}.name", "must be a non-empty string")
+        return None
+    points = None
+    if "points" in item:
+        points = check.integer(item["points"], f"{where}.points", 1)
+    if ("range" in item) == ("values" in item):
+        check.fail(where, "needs exactly one of range: [low, high] or values: [...]")
+        return None
+    if "range" in item:
+        pair = item["range"]
+        if not isinstance(pair, list) or len(pair) != 2:
+            check.fail(f"{where}.range", f"must be [low, high] (got {pair!r})")
+            return None
+        low = check.number(pair[0], f"{where}.range[0]")
+        high = check.number(pair[1], f"{where}.range[1]")
+        if low is None or high is None:
+            return None
+        if low >= high:
+            check.fail(f"{where}.range", f"low must be below high (got {pair!r})")
+            return None
+        return Parameter(label, kind, target, low=low, high=high, points=points)
+    values = item["values"]
+    if not isinstance(values, list) or not values:
+        check.fail(f"{where}.values", "must be a non-empty list of numbers")
+        return None
+    numbers = [check.number(v, f"{where}.values[{k}]") for k, v in enumerate(values)]
+    if any(n is None for n in numbers):
+        return None
+    return Parameter(label, kind, target, values=tuple(numbers))
+
+
+def _read_constraints(value: Any, max_stroke, check: FieldCheck) -> Constraints:
+    if not isinstance(value, Mapping):
+        check.fail("constraints", "must be a mapping")
+        return Constraints(max_stroke=max_stroke)
+    check.keys(value, "constraints", {"min_fraction_ok", "max", "min"})
+    fraction = check.number(value.get("min_fraction_ok", 1.0), "constraints.min_fraction_ok")
+    if fraction is not None and not 0.0 <= fraction <= 1.0:
+        check.fail("constraints.min_fraction_ok", f"must be within [0, 1] (got {fraction})")
+    bounds: dict[str, dict[str, float]] = {}
+    for side in ("max", "min"):
+        bounds[side] = {}
+        entries = value.get(side, {})
+        if not isinstance(entries, Mapping):
+            check.fail(f"constraints.{side}", "must be a mapping of metric: bound")
+            continue
+        for metric, bound in entries.items():
+            path = f"constraints.{side}.{metric}"
+            if metric not in METRICS:
+                check.fail(path, f"unknown metric (expected one of {', '.join(METRICS)})")
+                continue
+            number = check.number(bound, path)
+            if number is not None:
+                bounds[side][metric] = number
+    return Constraints(
+        min_fraction_ok=1.0 if fraction is None else fraction,
+        max_stroke=max_stroke,
+        upper=bounds["max"],
+        lower=bounds["min"],
+    )
+
+
+def _read_search(value: Any, parameters, check: FieldCheck) -> Search:
+    if not isinstance(value, Mapping):
+        check.fail("search", "must be a mapping")
+        return Search()
+    allowed = {"strategy", "points", "samples", "seed", "maxiter", "popsize", "tol"}
+    check.keys(value, "search", allowed | {"include_base"})
+    strategy = value.get("strategy", "grid")
+    if strategy not in STRATEGIES:
+        check.fail("search.strategy", f"must be one of {', '.join(STRATEGIES)} (got {strategy!r})")
+    fields: dict[str, Any] = {"strategy": strategy}
+    for key, minimum in (
+        ("points", 1),
+        ("samples", 1),
+        ("seed", 0),
+        ("maxiter", 1),
+        ("popsize", 2),
+    ):
+        if key in value:
+            fields[key] = check.integer(value[key], f"search.{key}", minimum) or minimum
+    if "tol" in value:
+        fields["tol"] = check.number(value["tol"], "search.tol", positive=True) or 0.01
+    include = value.get("include_base", True)
+    if not isinstance(include, bool):
+        check.fail("search.include_base", f"must be true or false (got {include!r})")
+    fields["include_base"] = bool(include)
+    search = Search(**fields)
+    if strategy == "grid":
+        sizes = [len(p.values) if p.values else (p.points or search.points) for p in parameters]
+        if sizes and int(np.prod(sizes, dtype=float)) > 1_000_000:
+            check.fail(
+                "search.points", f"the full grid has {int(np.prod(sizes, dtype=float))} designs"
+            )
+    return search

@@ -1,0 +1,156 @@
+"""The data model of study specs: validated settings, the error type, a field checker."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+STRATEGIES = ("grid", "sobol", "lhs", "optimize")
+WINDOWS = ("placed", "fixed")
+#: Metrics that can be minimised (``objective``), all [m] or [rad].
+OBJECTIVES = (
+    "worst_position_error",
+    "p95_position_error",
+    "worst_orientation_error",
+    "stroke",
+    "required_stroke",
+)
+#: Metrics that can be bounded in ``constraints.max`` / ``constraints.min``.
+METRICS = (*OBJECTIVES, "fraction_ok", "min_singularity_measure")
+METHODS = ("corners", "edges", "auto", "exhaustive")
+#: Largest number of required-workspace nodes per orientation.
+MAX_NODES = 2_000_000
+
+
+class StudyError(ValueError):
+    """An unusable study spec; ``problems`` lists ``(field path, reason)`` pairs."""
+
+    def __init__(self, problems: list[tuple[str, str]], source: str = "study"):
+        self.problems = problems
+        self.source = source
+        lines = "\n".join(f"  - {path}: {reason}" for path, reason in problems)
+        super().__init__(f"invalid study spec ({source}), {len(problems)} problem(s):\n{lines}")
+
+    def one_line(self) -> str:
+        """All problems on one line, each led by its field path."""
+        return "; ".join(f"{path}: {reason}" for path, reason in self.problems)
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One varied quantity: a family parameter or a design field path.
+
+    Attributes:
+        label: column name in the results table.
+        kind: ``"family"`` or ``"path"``; target: family name or path text.
+        low, high: range [SI] (None for a list); values: the list (None for a range).
+        points: grid values for a range (None = ``search.points``).
+    """
+
+    label: str
+    kind: str
+    target: str
+    low: float | None = None
+    high: float | None = None
+    values: tuple[float, ...] | None = None
+    points: int | None = None
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """Feasibility rules; ``max_stroke`` is per leg [m or rad] (inf: no limit)."""
+
+    min_fraction_ok: float = 1.0
+    max_stroke: tuple[float, float, float] = (math.inf, math.inf, math.inf)
+    upper: dict[str, float] = field(default_factory=dict)
+    lower: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Search:
+    """Search settings (see the module docstring)."""
+
+    strategy: str = "grid"
+    points: int = 5
+    samples: int = 64
+    seed: int = 0
+    maxiter: int = 30
+    popsize: int = 10
+    tol: float = 0.01
+    include_base: bool = True
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study. ``base_mapping`` is the base design's YAML mapping."""
+
+    name: str
+    source: str
+    base: str
+    base_mapping: dict
+    region: dict
+    orientations: tuple[float, ...]
+    step: float
+    method: str
+    edge_points: int | None
+    window: str
+    parameters: tuple[Parameter, ...]
+    objective: str
+    constraints: Constraints
+    search: Search
+    batch_size: int
+
+    @property
+    def labels(self) -> list[str]:
+        """Parameter column names, in spec order."""
+        return [p.label for p in self.parameters]
+
+    def study_hash(self) -> str:
+        """Fingerprint of everything that changes a design's score (not the search or rules)."""
+        payload = {
+            "base": self.base_mapping,
+            "region": self.region,
+            "orientations": list(self.orientations),
+            "step": self.step,
+            "method": self.method,
+            "edge_points": self.edge_points,
+            "window": self.window,
+            "parameters": [(p.label, p.kind, p.target) for p in self.parameters],
+        }
+        text = json.dumps(payload, sort_keys=True, default=float)
+        return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+class FieldCheck:
+    """Collects (field path, reason) problems while reading a mapping."""
+
+    def __init__(self) -> None:
+        self.problems: list[tuple[str, str]] = []
+
+    def fail(self, path: str, reason: str) -> None:
+        self.problems.append((path, reason))
+
+    def number(self, value: Any, path: str, *, positive: bool = False) -> float | None:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.fail(path, f"must be a number (got {value!r})")
+            return None
+        if not math.isfinite(value) or (positive and value <= 0):
+            self.fail(path, f"must be a {'positive' if positive else 'finite'} number ({value!r})")
+            return None
+        return float(value)
+
+    def integer(self, value: Any, path: str, minimum: int) -> int | None:
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            self.fail(path, f"must be an integer >= {minimum} (got {value!r})")
+            return None
+        return value
+
+    def keys(self, data: Mapping, path: str, allowed: set[str]) -> None:
+        for key in data:
+            if key not in allowed:
+                where = f"{path}.{key}" if path else str(key)
+                self.fail(where, f"unknown field (expected one of {', '.join(sorted(allowed))})")
