@@ -1,0 +1,385 @@
+"""Design studies (parerr_ros.studies): tiny studies on Dask, checked against direct calls."""
+
+import copy
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from parerr_ros.accuracy import (
+    Status,
+    builtin_robots,
+    design_from_mapping,
+    load_design,
+    local_max_errors,
+)
+from parerr_ros.accuracy.kinematics import inverse_kinematics
+from parerr_ros.studies import StudyError, run_study, study_from_mapping
+from parerr_ros.studies.params import apply_family, family_defaults
+from parerr_ros.studies.pareto import pareto_front
+from parerr_ros.studies.scoring import ScoringSettings, score_batch
+
+VENV_BIN = Path(sys.executable).parent
+PHI10 = math.radians(10.0)
+STEP = 0.04  # [m], coarse: about 60 nodes per orientation
+#: Columns that differ between runs of the same design (timing, which worker ran it).
+RUN_COLUMNS = {"seconds", "worker"}
+
+
+def tiny_mapping(**search) -> dict:
+    """A 2 x 3 grid study on the paper 3-PRR; link length -0.1 m is an invalid design."""
+    return {
+        "name": "tiny",
+        "base": "paper-3prr",
+        "workspace": {"orientations": [0.0, PHI10], "step": STEP},
+        "joints": {"max_stroke": 0.76},
+        "parameters": [
+            {"family": "base_radius", "values": [0.30, 0.35]},
+            {"path": "legs[*].link_length", "values": [0.40, 0.43, -0.1], "name": "link"},
+        ],
+        "search": {"strategy": "grid", **search},
+        "batch_size": 2,
+    }
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0"
+    )
+    dask_client = Client(cluster)
+    yield dask_client
+    dask_client.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(client, tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny")
+    spec = study_from_mapping(tiny_mapping())
+    summary = run_study(spec, out, client)
+    return spec, out, summary
+
+
+def table_rows(out: Path) -> dict[str, dict]:
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    return {
+        row["design_id"]: {k: v for k, v in row.items() if k not in RUN_COLUMNS} for row in rows
+    }
+
+
+def same_rows(a: dict[str, dict], b: dict[str, dict]) -> bool:
+    if a.keys() != b.keys():
+        return False
+    for key in a:
+        for column, value in a[key].items():
+            other = b[key][column]
+            both_nan = isinstance(value, float) and math.isnan(value) and math.isnan(other)
+            if not both_nan and value != other:
+                return False
+    return True
+
+
+def independent_design(base_radius: float, link: float):
+    """The paper 3-PRR with A_i scaled to base_radius and every link set, built by hand."""
+    data = yaml.safe_load(builtin_robots()["paper-3prr"].read_text())
+    for leg in data["legs"]:
+        leg["base"] = [c * base_radius / 0.35 for c in leg["base"]]
+        leg["link_length"] = link
+        del leg["joint_limits"]
+    return design_from_mapping(data)
+
+
+def grid_poses(design) -> np.ndarray:
+    lower, upper = design.workspace.bounds()
+    xs = np.arange(math.ceil(lower[0] / STEP - 1e-9), math.floor(upper[0] / STEP + 1e-9) + 1)
+    ys = np.arange(math.ceil(lower[1] / STEP - 1e-9), math.floor(upper[1] / STEP + 1e-9) + 1)
+    gx, gy = np.meshgrid(xs * STEP, ys * STEP)
+    points = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    points = points[design.workspace.contains(points)]
+    return np.concatenate(
+        [np.column_stack([points, np.full(len(points), phi)]) for phi in (0, PHI10)]
+    )
+
+
+def test_tiny_study_matches_direct_computation(tiny_run):
+    spec, out, summary = tiny_run
+    rows = table_rows(out)
+    assert len(rows) == 6 and summary["n_designs"] == 6
+    scored = [row for row in rows.values() if row["status"] == "ok"]
+    assert len(scored) == 4
+    for row in scored:
+        design = independent_design(row["base_radius"], row["link"])
+        poses = grid_poses(design)
+        result = local_max_errors(design, poses, "auto")
+        ok = result.status == Status.OK
+        assert row["n_nodes"] == len(poses) and row["n_ok"] == ok.sum()
+        assert row["worst_position_error"] == pytest.approx(
+            result.max_position_error[ok].max(), rel=1e-12
+        )
+        assert row["p95_position_error"] == pytest.approx(
+            np.percentile(result.max_position_error[ok], 95), rel=1e-12
+        )
+        assert row["worst_orientation_error"] == pytest.approx(
+            result.max_orientation_error[ok].max(), rel=1e-12
+        )
+        q = inverse_kinematics(design, poses)
+        strokes = np.nanmax(q, axis=0) - np.nanmin(q, axis=0)
+        for leg in range(3):
+            assert row[f"stroke_{leg + 1}"] == pytest.approx(strokes[leg], rel=1e-12)
+        assert row["stroke"] == pytest.approx(strokes.max(), rel=1e-12)
+        fits = strokes.max() + 2e-5 <= 0.76
+        assert row["feasible"] == (bool(ok.all()) and fits)
+
+
+def test_failing_designs_recorded_and_study_completes(tiny_run):
+    _, out, summary = tiny_run
+    invalid = [row for row in table_rows(out).values() if row["status"] == "invalid"]
+    assert len(invalid) == 2 and summary["n_failed"] == 2
+    for row in invalid:
+        assert row["link"] == -0.1 and not row["feasible"]
+        assert "legs[0].link_length: must be positive" in row["reason"]
+        assert math.isnan(row["worst_position_error"])
+
+
+def test_a_design_whose_scoring_raises_is_failed_not_raised():
+    data = yaml.safe_load(builtin_robots()["paper-3prr"].read_text())
+    rows = score_batch([("x", {"a": 1.0}, data)], ScoringSettings((0.0,), STEP, "no-such-method"))
+    assert rows[0]["status"] == "failed" and "ValueError" in rows[0]["reason"]
+
+
+def test_outputs_best_yaml_loads_and_is_the_best_feasible(tiny_run):
+    spec, out, summary = tiny_run
+    assert set(summary) >= {"n_designs", "n_feasible", "best", "seconds", "designs_per_second"}
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["n_feasible"] == summary["n_feasible"]
+    rows = table_rows(out).values()
+    feasible = [row for row in rows if row["feasible"]]
+    best = min(feasible, key=lambda row: row["worst_position_error"])
+    assert summary["best"]["design_id"] == best["design_id"]
+    assert summary["best"]["parameters"] == {
+        "base_radius": best["base_radius"],
+        "link": best["link"],
+    }
+    design = load_design(out / "best.yaml")
+    result = local_max_errors(design, grid_poses(design), "auto")
+    assert np.all(result.status == Status.OK)  # the placed joint window serves the workspace
+    assert result.max_position_error.max() == pytest.approx(best["worst_position_error"], rel=1e-12)
+    low, high = design.legs[0].joint_limits
+    assert high - low == pytest.approx(0.76)
+    assert (out / "pareto.png").stat().st_size > 1000
+
+
+def test_interrupted_run_resumes_to_the_same_table(client, tiny_run, tmp_path):
+    spec = study_from_mapping(tiny_mapping())
+    calls = []
+
+    def interrupt(rows):
+        calls.append(rows)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    first = run_study(spec, tmp_path, client, on_rows=interrupt)
+    assert first["interrupted"] and 0 < first["n_designs"] < 6
+    done = first["n_designs"]
+    assert len(pq.read_table(tmp_path / "results.parquet")) == done
+    second = run_study(spec, tmp_path, client)
+    assert not second["interrupted"]
+    assert second["n_skipped"] == done and second["n_evaluated"] == 6 - done
+    assert same_rows(table_rows(tmp_path), table_rows(tiny_run[1]))
+
+
+def start(command: list[str], log: Path) -> subprocess.Popen:
+    return subprocess.Popen(command, stdout=log.open("w"), stderr=subprocess.STDOUT)
+
+
+def test_external_scheduler_and_worker_give_the_same_table(tiny_run, tmp_path):
+    scheduler_file = tmp_path / "scheduler.json"
+    processes = [
+        start(
+            [
+                str(VENV_BIN / "dask"),
+                "scheduler",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--host",
+                "127.0.0.1",
+                "--scheduler-file",
+                str(scheduler_file),
+            ],
+            tmp_path / "scheduler.log",
+        )
+    ]
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(scheduler_file.read_text())["address"]
+        processes.append(
+            start(
+                [
+                    str(VENV_BIN / "dask"),
+                    "worker",
+                    address,
+                    "--nthreads",
+                    "1",
+                    "--nworkers",
+                    "1",
+                    "--no-dashboard",
+                ],
+                tmp_path / "worker.log",
+            )
+        )
+        spec_path = tmp_path / "tiny.yaml"
+        spec_path.write_text(yaml.safe_dump(tiny_mapping()))
+        out = tmp_path / "out"
+        done = subprocess.run(
+            [
+                str(VENV_BIN / "parerr"),
+                "study",
+                str(spec_path),
+                "--out",
+                str(out),
+                "--scheduler",
+                address,
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env={**os.environ},
+        )
+        assert done.returncode == 0, done.stderr
+        summary = json.loads(done.stdout)
+        assert summary["n_designs"] == 6
+        assert same_rows(table_rows(out), table_rows(tiny_run[1]))
+        workers = {row["worker"] for row in pq.read_table(out / "results.parquet").to_pylist()}
+        assert all(str(processes[0].pid) not in w for w in workers)
+    finally:
+        for process in reversed(processes):
+            process.terminate()
+        for process in processes:
+            process.wait(timeout=30)
+
+
+def test_optimizer_evaluates_through_the_table(client, tmp_path):
+    mapping = tiny_mapping(strategy="optimize", maxiter=2, popsize=3, seed=0)
+    mapping["parameters"] = [{"family": "link_length", "range": [0.38, 0.45]}]
+    spec = study_from_mapping(mapping)
+    summary = run_study(spec, tmp_path, client)
+    optimizer = summary["search"]["optimizer"]
+    rows = pq.read_table(tmp_path / "results.parquet").to_pylist()
+    assert len(rows) == summary["n_designs"] >= 3
+    feasible = [row for row in rows if row["feasible"]]
+    assert optimizer["fun"] == pytest.approx(min(row["worst_position_error"] for row in feasible))
+
+
+def test_family_parameters_regenerate_the_paper_legs():
+    data = yaml.safe_load(builtin_robots()["paper-3prr"].read_text())
+    values = family_defaults(data)
+    assert values == pytest.approx(
+        {
+            "base_radius": 0.35,
+            "platform_radius": 0.1,
+            "platform_angle": 0.0,
+            "guide_angle": 0.0,
+            "link_length": 0.4,
+        },
+        abs=1e-12,
+    )
+    rebuilt = copy.deepcopy(data)
+    apply_family(rebuilt, values)
+    for leg, original in zip(rebuilt["legs"], data["legs"], strict=True):
+        for key in ("base", "platform", "guide"):
+            assert leg[key] == pytest.approx(original[key], abs=1e-12)
+
+
+def test_pareto_front_matches_brute_force():
+    rng = np.random.default_rng(3)
+    position, orientation = rng.random(200), rng.random(200)
+    position[5] = np.nan
+    front = set(pareto_front(position, orientation).tolist())
+    for i in range(200):
+        if not np.isfinite(position[i]):
+            assert i not in front
+            continue
+        dominated = np.any(
+            (position <= position[i])
+            & (orientation <= orientation[i])
+            & ((position < position[i]) | (orientation < orientation[i]))
+        )
+        assert (i in front) == (not dominated)
+
+
+def test_every_spec_error_is_named_with_its_field_path():
+    bad = {
+        "base": "paper-3prr",
+        "workspace": {"step": -1, "region": {"type": "disk", "radius": "big"}},
+        "joints": {"window": "sliding"},
+        "parameters": [
+            {"family": "base_radius", "range": [0.4, 0.3]},
+            {"path": "legs[7].link_length", "values": [0.4]},
+            {"family": "proximal_length", "values": [0.2]},
+            {"family": "wheel_size", "values": [1]},
+            {"path": "eps", "values": [1e-5, "x"]},
+            {"path": "eps"},
+        ],
+        "objective": "happiness",
+        "constraints": {"max": {"colour": 1}, "min_fraction_ok": 2},
+        "search": {"strategy": "guess", "samples": 0},
+        "batch_size": 0,
+        "extra": 1,
+    }
+    with pytest.raises(StudyError) as caught:
+        study_from_mapping(bad)
+    paths = [path for path, _ in caught.value.problems]
+    expected = [
+        "workspace.step",
+        "workspace.region.radius",
+        "joints.window",
+        "parameters[0].range",
+        "parameters[1].path",
+        "parameters[2].family",
+        "parameters[3].family",
+        "parameters[4].values[1]",
+        "parameters[5]",
+        "objective",
+        "constraints.max.colour",
+        "constraints.min_fraction_ok",
+        "search.strategy",
+        "search.samples",
+        "batch_size",
+        "extra",
+    ]
+    for path in expected:
+        assert path in paths, (path, caught.value.problems)
+    with pytest.raises(StudyError) as caught:
+        study_from_mapping({"base": "no-such-robot", "workspace": {"step": 0.01}, "parameters": []})
+    assert {"base", "parameters"} <= {path for path, _ in caught.value.problems}
+
+
+def test_cli_bad_spec_exits_2_naming_the_field(tmp_path):
+    spec_path = tmp_path / "bad.yaml"
+    mapping = tiny_mapping()
+    mapping["parameters"][0]["range"] = [1, 0]
+    del mapping["parameters"][0]["values"]
+    spec_path.write_text(yaml.safe_dump(mapping))
+    done = subprocess.run(
+        [str(VENV_BIN / "parerr"), "study", str(spec_path), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert "parameters[0].range" in done.stderr and len(done.stderr.strip().splitlines()) == 1
