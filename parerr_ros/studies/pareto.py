@@ -46,7 +46,8 @@ def save_pareto_png(
 ) -> Path:
     """Scatter of every scored design, feasible ones highlighted, the front as a line.
 
-    Axes: worst max position error [µm] and worst max orientation error [10⁻³ deg].
+    Axes: worst max position error [µm] and worst max orientation error [10⁻³ deg], framed
+    on the feasible designs and the base design when there are feasible ones.
     """
     import matplotlib
 
@@ -78,6 +79,13 @@ def save_pareto_png(
             axes.scatter(
                 *xy(match), s=140, marker=marker, facecolor="none", edgecolor="k", label=text
             )
+    focus = feasible + [row for row in scored if row["design_id"] == base_id]
+    if feasible:  # frame the feasible designs; far-off infeasible ones would squash them
+        x, y = xy(focus)
+        for limits, values in ((axes.set_xlim, x), (axes.set_ylim, y)):
+            low, high = float(np.nanmin(values)), float(np.nanmax(values))
+            pad = 0.05 * (high - low) or 0.05 * abs(high) or 1.0
+            limits(low - pad, high + pad)
     axes.set_xlabel("worst max position error over the workspace [µm]")
     axes.set_ylabel("worst max orientation error [10⁻³ deg]")
     axes.set_title(title)

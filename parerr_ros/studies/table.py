@@ -19,6 +19,8 @@ from .scoring import count_names, metric_names
 
 RESULTS = "results.parquet"
 PARTS = "results.parts"
+#: Part files kept before they are merged into ``results.parquet`` during a run.
+MAX_PARTS = 256
 
 
 class TableMismatchError(ValueError):
@@ -99,6 +101,8 @@ class ResultsTable:
         self._part += 1
         for row in complete:
             self.rows[row["design_id"]] = row
+        if self._part >= MAX_PARTS:
+            self.consolidate()
 
     def _complete(self, row: dict) -> dict:
         """Every schema column present (NaN / 0 / "" for what a failed design lacks)."""
@@ -125,7 +129,11 @@ class ResultsTable:
                 row["feasible"], row["reason"] = judge(row)
 
     def consolidate(self) -> Path:
-        """Write all rows to ``results.parquet`` (atomically) and remove the part files."""
+        """Write all rows to ``results.parquet`` (atomically) and remove the part files.
+
+        A crash between the two steps leaves parts that duplicate rows of the merged file;
+        loading keeps one row per design id, so that is harmless.
+        """
         ordered = sorted(self.rows.values(), key=lambda row: row["design_id"])
         table = pa.Table.from_pylist(ordered, schema=self.schema)
         temporary = self.path.with_suffix(".tmp")
