@@ -6,15 +6,17 @@ Workload: the shipped study config/studies/paper_3prr.yaml (3-PRR, triangle of c
 0.3 m at phi = 0 and 10 deg, method auto) at the grid step given by --step (default 5 mm:
 4625 nodes per orientation, 9250 poses per design), scoring --designs Sobol designs of its five
 family parameters. Each run scores the same designs into a fresh output folder on an already
-running LocalCluster (worker processes, one thread each, PARERR_THREADS=1), so the figure is
-the study's steady throughput, not cluster start-up.
+running LocalCluster (worker processes, one thread each, PARERR_THREADS=1) through
+StudyRunner.evaluate (Dask tasks, rows streamed into a Parquet table), so the figure is the
+study's steady throughput, not cluster start-up or the final outputs (timed separately: a
+resumed run_study, which only rewrites the table, best.yaml, pareto.png and summary.json).
 
 Also measured:
 - in-process scoring time per design (scoring.score_batch in this process, one thread), the
   work a task does;
 - scheduling overhead per task: the mean round trip of --tasks no-op tasks submitted one by
   one, all in flight, on 1 worker (client.submit + as_completed);
-- per design with 1 worker minus the in-process time: everything Dask and the table add.
+- time per design with 1 worker minus the in-process time: what Dask and the table add.
 
 Every figure is repeated --repeats times; min / median / max and the run count are printed.
 
@@ -38,8 +40,10 @@ sys.path.insert(0, str(HERE.parent))
 
 from parerr_ros.studies import load_study, run_study  # noqa: E402
 from parerr_ros.studies.params import candidate_mapping  # noqa: E402
+from parerr_ros.studies.runner import StudyRunner  # noqa: E402
 from parerr_ros.studies.scoring import ScoringSettings, score_batch  # noqa: E402
 from parerr_ros.studies.search import qmc_value_sets  # noqa: E402
+from parerr_ros.studies.table import ResultsTable  # noqa: E402
 
 SPEC = HERE.parent / "config" / "studies" / "paper_3prr.yaml"
 
@@ -116,10 +120,13 @@ def main() -> int:
         rates = []
         for _ in range(args.repeats):
             with tempfile.TemporaryDirectory() as folder:
+                table = ResultsTable(
+                    Path(folder), spec.labels, len(spec.orientations), spec.study_hash()
+                )
+                runner = StudyRunner(spec, table, client)
                 started = time.perf_counter()
-                summary = run_study(spec, Path(folder), client)
-                seconds = time.perf_counter() - started
-            rates.append(summary["n_evaluated"] / seconds)
+                runner.evaluate(value_sets, args.batch_size)
+                rates.append(runner.evaluated / (time.perf_counter() - started))
         print(f"designs/s with {workers} worker(s):            {spread(rates)}")
         if workers == 1:
             per_design_1 = [1e3 / rate for rate in rates]
@@ -131,10 +138,19 @@ def main() -> int:
                     pass
                 overhead.append((time.perf_counter() - started) / args.tasks * 1e3)
             print(f"no-op task round trip, 1 worker [ms/task]: {spread(overhead)}")
+        if workers == 2:
+            outputs = []
+            for _ in range(args.repeats):
+                with tempfile.TemporaryDirectory() as folder:
+                    run_study(spec, Path(folder), client)  # scores, then writes the outputs
+                    started = time.perf_counter()
+                    run_study(spec, Path(folder), client)  # all resumed: outputs only
+                    outputs.append(time.perf_counter() - started)
+            print(f"outputs per run (table, best.yaml, png) [s]: {spread(outputs)}")
         client.close()
         cluster.close()
     extra = [p - statistics.median(direct) for p in per_design_1]
-    print(f"study overhead per design, 1 worker [ms]: {spread(extra)}")
+    print(f"Dask + table overhead per design, 1 worker [ms]: {spread(extra)}")
     return 0
 
 

@@ -383,3 +383,40 @@ def test_cli_bad_spec_exits_2_naming_the_field(tmp_path):
     )
     assert done.returncode == 2
     assert "parameters[0].range" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_ctrl_c_keeps_finished_designs(tmp_path):
+    """SIGINT to the whole process group, as Ctrl-C in a terminal: exit 130, rows kept."""
+    import signal
+
+    mapping = tiny_mapping()
+    mapping["parameters"] = [{"family": "link_length", "range": [0.38, 0.5], "points": 400}]
+    mapping["batch_size"] = 1
+    spec_path = tmp_path / "many.yaml"
+    spec_path.write_text(yaml.safe_dump(mapping))
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [str(VENV_BIN / "parerr"), "study", str(spec_path), "--out", str(out), "--workers", "1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        deadline = time.monotonic() + 120
+        parts = out / "results.parts"
+        while time.monotonic() < deadline and process.poll() is None:
+            if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 3:
+                break
+            time.sleep(0.1)
+        os.killpg(process.pid, signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 130, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and 3 <= summary["n_designs"] < 401
+    assert len(pq.read_table(out / "results.parquet")) == summary["n_designs"]
+    assert "Traceback" not in stderr, stderr

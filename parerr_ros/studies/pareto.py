@@ -47,7 +47,7 @@ def save_pareto_png(
     """Scatter of every scored design, feasible ones highlighted, the front as a line.
 
     Axes: worst max position error [µm] and worst max orientation error [10⁻³ deg], framed
-    on the feasible designs and the base design when there are feasible ones.
+    on the Pareto front and the base design.
     """
     import matplotlib
 
@@ -79,13 +79,19 @@ def save_pareto_png(
             axes.scatter(
                 *xy(match), s=140, marker=marker, facecolor="none", edgecolor="k", label=text
             )
-    focus = feasible + [row for row in scored if row["design_id"] == base_id]
-    if feasible:  # frame the feasible designs; far-off infeasible ones would squash them
+    focus = front + [row for row in scored if row["design_id"] == base_id]
+    if focus:  # frame the front and the base design; far-off designs would squash them
         x, y = xy(focus)
-        for limits, values in ((axes.set_xlim, x), (axes.set_ylim, y)):
+        outside = np.zeros(len(scored), dtype=bool)
+        for limits, values, every in (
+            (axes.set_xlim, x, xy(scored)[0]),
+            (axes.set_ylim, y, xy(scored)[1]),
+        ):
             low, high = float(np.nanmin(values)), float(np.nanmax(values))
-            pad = 0.05 * (high - low) or 0.05 * abs(high) or 1.0
+            pad = 0.25 * (high - low) or 0.05 * abs(high) or 1.0
             limits(low - pad, high + pad)
+            outside |= (every < low - pad) | (every > high + pad)
+        title = f"{title} ({int(outside.sum())} outside this frame)"
     axes.set_xlabel("worst max position error over the workspace [µm]")
     axes.set_ylabel("worst max orientation error [10⁻³ deg]")
     axes.set_title(title)

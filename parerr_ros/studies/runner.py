@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -38,20 +39,35 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             client.close()
         return
     count = workers or len(os.sched_getaffinity(0))
-    cluster = LocalCluster(
-        n_workers=count,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-        env={"PARERR_THREADS": "1"},
-    )
+    # Worker processes start with SIGINT ignored (inherited), so Ctrl-C in a terminal, which
+    # reaches the whole process group, interrupts only this process: it then keeps the
+    # finished rows and shuts the cluster down itself.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        cluster = LocalCluster(
+            n_workers=count,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+            env={"PARERR_THREADS": "1"},
+        )
+    finally:
+        signal.signal(signal.SIGINT, previous)
     client = Client(cluster)
     try:
         yield client
     finally:
-        client.close()
-        cluster.close()
+        # After Ctrl-C the in-process scheduler may still be telling the closing client about
+        # the cancelled tasks, and logs that race as CRITICAL: it is our own shutdown, so quiet.
+        scheduler_log = logging.getLogger("distributed.scheduler")
+        level = scheduler_log.level
+        scheduler_log.setLevel(logging.CRITICAL + 1)
+        try:
+            client.close()
+            cluster.close()
+        finally:
+            scheduler_log.setLevel(level)
 
 
 class Progress:
