@@ -420,3 +420,33 @@ def test_ctrl_c_keeps_finished_designs(tmp_path):
     assert summary["interrupted"] and 3 <= summary["n_designs"] < 401
     assert len(pq.read_table(out / "results.parquet")) == summary["n_designs"]
     assert "Traceback" not in stderr, stderr
+
+
+@pytest.mark.parametrize("strategy", ["sobol", "lhs"])
+def test_quasi_random_designs_cover_the_ranges(strategy):
+    from parerr_ros.studies.search import qmc_value_sets
+
+    mapping = tiny_mapping(strategy=strategy, samples=16, seed=2)
+    mapping["parameters"][0] = {"family": "base_radius", "range": [0.3, 0.35]}
+    sets = qmc_value_sets(study_from_mapping(mapping))
+    assert len(sets) == 16
+    radii = np.array([s["base_radius"] for s in sets])
+    assert np.all((radii >= 0.3) & (radii <= 0.35)) and len(set(radii)) == 16
+    # Stratified: each quarter of the range holds 4 of the 16 samples.
+    assert np.bincount(((radii - 0.3) / 0.05 * 4).astype(int), minlength=4).tolist() == [4] * 4
+    assert {s["link"] for s in sets} <= {0.40, 0.43, -0.1}
+
+
+def test_fixed_window_keeps_the_joint_limits():
+    from parerr_ros.studies.params import candidate_mapping
+    from parerr_ros.studies.scoring import score_mapping
+
+    mapping = tiny_mapping()
+    mapping["joints"] = {"window": "fixed"}
+    spec = study_from_mapping(mapping)
+    candidate = candidate_mapping(spec, {"base_radius": 0.35, "link": 0.4})
+    assert all(leg["joint_limits"] == [-0.4927, 0.2673] for leg in candidate["legs"])
+    assert spec.constraints.max_stroke == (math.inf,) * 3
+    row = score_mapping(candidate, ScoringSettings((PHI10,), 0.005, "corners"))
+    # The paper's window: the 62 nodes its legs cannot reach, plus those its joints leave.
+    assert row["n_unreachable"] >= 62

@@ -50,7 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="LocalCluster worker processes, one thread each (default: one per core)",
+        help="LocalCluster worker processes, one thread each (default: one per core; "
+        "ignored with --scheduler)",
     )
     parser.add_argument(
         "--json", action="store_true", help="print summary.json (SI units) instead of text"
@@ -80,8 +81,8 @@ def run(args) -> int:
     except KeyboardInterrupt:
         print("parerr study: interrupted; finished designs are in the table", file=sys.stderr)
         return 130
-    except OSError as error:
-        print(f"parerr study: {error}", file=sys.stderr)
+    except Exception as error:  # noqa: BLE001 - e.g. no scheduler at ADDRESS: one line, exit 1
+        print(f"parerr study: failed: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(summary, indent=2))
