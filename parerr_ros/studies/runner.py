@@ -137,6 +137,7 @@ class StudyRunner:
         self.evaluated = 0
         self.skipped = 0
         self._stored_before = set(table.rows)
+        self._feasible = sum(1 for row in table.rows.values() if row["feasible"])
 
     def judge(self, row: dict) -> tuple[bool, str]:
         """Feasibility of a row under this study's constraints."""
@@ -194,9 +195,9 @@ class StudyRunner:
                     row["reason"] = text if row["status"] == "ok" else row["reason"]
                 self.table.append(rows)
                 self.evaluated += len(rows)
+                self._feasible += sum(1 for row in rows if row["feasible"])
                 if self.progress:
-                    feasible = sum(1 for row in self.table.rows.values() if row["feasible"])
-                    self.progress.advance(len(rows), feasible)
+                    self.progress.advance(len(rows), self._feasible)
                 if self.on_rows:
                     self.on_rows(rows)
         except BaseException:

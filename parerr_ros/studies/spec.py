@@ -63,6 +63,8 @@ from .spec_model import (
     METHODS,
     METRICS,
     OBJECTIVES,
+    RESERVED_COLUMNS,
+    RESERVED_PREFIXES,
     STRATEGIES,
     WINDOWS,
     Constraints,
@@ -258,6 +260,9 @@ def _read_parameters(value: Any, base: dict, check: FieldCheck) -> tuple[Paramet
         check.keys(item, where, {"path", "family", "range", "values", "points", "name"})
         parameter = _read_parameter(item, where, base, leg_types, check)
         if parameter is None:
+            continue
+        if parameter.label in RESERVED_COLUMNS or parameter.label.startswith(RESERVED_PREFIXES):
+            check.fail(f"{where}.name", f"{parameter.label!r} is a results column; rename it")
             continue
         if parameter.label in {p.label for p in parameters}:
             check.fail(where, f"{parameter.label!r} is already a parameter")

@@ -9,6 +9,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from .scoring import count_names, metric_names
+
 STRATEGIES = ("grid", "sobol", "lhs", "optimize")
 WINDOWS = ("placed", "fixed")
 #: Metrics that can be minimised (``objective``), all [m] or [rad].
@@ -24,6 +26,15 @@ METRICS = (*OBJECTIVES, "fraction_ok", "min_singularity_measure")
 METHODS = ("corners", "edges", "auto", "exhaustive")
 #: Largest number of required-workspace nodes per orientation.
 MAX_NODES = 2_000_000
+
+
+#: Column names a parameter may not take (per-orientation metrics by prefix).
+RESERVED_COLUMNS = {
+    *metric_names(0),
+    *count_names(),
+    *("design_id", "study_hash", "status", "feasible", "reason", "seconds", "worker"),
+}
+RESERVED_PREFIXES = ("worst_position_error_o", "worst_orientation_error_o")
 
 
 class StudyError(ValueError):

@@ -19,7 +19,8 @@ from .scoring import count_names, metric_names
 
 RESULTS = "results.parquet"
 PARTS = "results.parts"
-#: Part files kept before they are merged into ``results.parquet`` during a run.
+#: Part files kept before they are merged into ``results.parquet`` during a run (or a quarter
+#: of the rows, whichever is more, so merging stays linear in the study size).
 MAX_PARTS = 256
 
 
@@ -101,7 +102,7 @@ class ResultsTable:
         self._part += 1
         for row in complete:
             self.rows[row["design_id"]] = row
-        if self._part >= MAX_PARTS:
+        if self._part >= max(MAX_PARTS, len(self.rows) // 4):
             self.consolidate()
 
     def _complete(self, row: dict) -> dict:
