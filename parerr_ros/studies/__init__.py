@@ -14,6 +14,15 @@ ROS-free; uses the numerical core through its public API only. Modules, one job 
 """
 
 from .spec import StudyError, StudySpec, load_study, study_from_mapping
-from .study import run_study
+
+
+def __getattr__(name: str):
+    """``run_study`` on first use, so ``parerr`` does not import pyarrow for other commands."""
+    if name == "run_study":
+        from .study import run_study
+
+        return run_study
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["StudyError", "StudySpec", "load_study", "run_study", "study_from_mapping"]
