@@ -16,6 +16,7 @@ Also measured:
   work a task does;
 - scheduling overhead per task: the mean round trip of --tasks no-op tasks submitted one by
   one, all in flight, on 1 worker (client.submit + as_completed);
+- scoring time per design measured inside the workers (the rows' ``seconds``);
 - time per design with 1 worker minus the in-process time: what Dask and the table add.
 
 Every figure is repeated --repeats times; min / median / max and the run count are printed.
@@ -117,7 +118,7 @@ def main() -> int:
         )
         client = Client(cluster)
         client.run(score_batch, batch[:1], settings)  # warm every worker
-        rates = []
+        rates, inside = [], []
         for _ in range(args.repeats):
             with tempfile.TemporaryDirectory() as folder:
                 table = ResultsTable(
@@ -127,7 +128,9 @@ def main() -> int:
                 started = time.perf_counter()
                 runner.evaluate(value_sets, args.batch_size)
                 rates.append(runner.evaluated / (time.perf_counter() - started))
+                inside.append(statistics.mean(r["seconds"] for r in table.rows.values()) * 1e3)
         print(f"designs/s with {workers} worker(s):            {spread(rates)}")
+        print(f"  scoring inside the worker [ms/design]:  {spread(inside)}")
         if workers == 1:
             per_design_1 = [1e3 / rate for rate in rates]
             overhead = []
