@@ -106,11 +106,13 @@ run: setup
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
 	    $(VENV)/bin/parerr demo --params config/parerr.yaml --log out/demo.mcap
 
-# Core throughput/latency/memory against the naive baseline, then the node's 1 kHz soak (60 s).
+# Core throughput/latency/memory against the naive baseline, then the node's 1 kHz soak (60 s),
+# then design studies on Dask (designs/s with 1 and 2 workers, overhead per task).
 bench: setup
 	$(PY) bench/run.py
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
 	    $(PY) bench/node_soak.py --rate 1000 --seconds 60
+	$(PY) bench/study_bench.py
 
 clean:
 	rm -rf build out
