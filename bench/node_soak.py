@@ -28,7 +28,6 @@ import struct
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -56,49 +55,96 @@ def node_command(kind: str, log: Path | None, robot: str, method: str) -> list[s
     return command
 
 
+def receive(shm_name: str, count: int, ready, stop) -> None:
+    """Receiver process: the receive time of every ``PoseError``, by pose index (in shm).
+
+    Its own process, so that timing the replies never competes with sending the poses for one
+    interpreter lock; replies are read as raw CDR and drained in bursts, so this process is not
+    the bottleneck it measures.
+    """
+    from multiprocessing import shared_memory
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from parerr_msgs.msg import PoseError
+
+    memory = shared_memory.SharedMemory(name=shm_name)
+    received_ns = np.ndarray((count,), dtype=np.int64, buffer=memory.buf)
+    rclpy.init()
+    node = rclpy.create_node("parerr_soak_receiver")
+
+    def record(raw: bytes) -> None:
+        # 4-byte encapsulation, then header.stamp (int32 sec, uint32 nanosec) = the pose index.
+        sec, nanosec = struct.unpack_from("<iI", raw, 4)
+        index = sec * 1_000_000 + nanosec // 1000
+        if 0 <= index < count and received_ns[index] == 0:
+            received_ns[index] = time.monotonic_ns()
+
+    def on_error(raw: bytes) -> None:
+        record(raw)
+        handle = subscription.handle
+        while True:
+            with handle:
+                taken = handle.take_message(PoseError, True)
+            if taken is None:
+                return
+            record(taken[0])
+
+    subscription = node.create_subscription(
+        PoseError, "/parerr/pose_error", on_error, 100_000, raw=True
+    )
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set():
+            if not ready.is_set() and node.count_publishers("/parerr/pose_error") > 0:
+                ready.set()
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        received_ns = None  # noqa: F841 - release the view before closing the shared memory
+        memory.close()
+
+
 class Client:
-    """The stage controller: one rclpy node publishing poses and timing the replies."""
+    """The stage controller: a process publishing poses, and a receiver process timing replies."""
 
     def __init__(self) -> None:
         import rclpy
         from geometry_msgs.msg import PoseStamped
-        from rclpy.executors import SingleThreadedExecutor
-
-        from parerr_msgs.msg import PoseError
 
         rclpy.init()
         self.node = rclpy.create_node("parerr_soak")
-        self.received_ns = np.zeros(0, dtype=np.int64)
-        self.node.create_subscription(
-            PoseError, "/parerr/pose_error", self._on_error, 100_000, raw=True
-        )
         self.publisher = self.node.create_publisher(PoseStamped, "/commanded_pose", 100_000)
         self.message = PoseStamped()
         self.message.header.frame_id = "stage"
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
-        threading.Thread(target=self.executor.spin, daemon=True).start()
-
-    def _on_error(self, raw: bytes) -> None:
-        # Raw CDR: 4-byte encapsulation, then header.stamp (int32 sec, uint32 nanosec); the
-        # stamp carries the pose index.
-        sec, nanosec = struct.unpack_from("<iI", raw, 4)
-        index = sec * 1_000_000 + nanosec // 1000
-        if 0 <= index < len(self.received_ns) and self.received_ns[index] == 0:
-            self.received_ns[index] = time.monotonic_ns()
 
     def run(self, command: list[str], rate: float, seconds: float) -> dict:
         """Start the node, stream ``rate * seconds`` poses, stop it; figures of the run."""
+        import multiprocessing
+        from multiprocessing import shared_memory
+
         count = int(rate * seconds)
-        self.received_ns = np.zeros(count, dtype=np.int64)
+        memory = shared_memory.SharedMemory(create=True, size=8 * count)
+        received_ns = np.ndarray((count,), dtype=np.int64, buffer=memory.buf)
+        received_ns[:] = 0
         sent_ns = np.zeros(count, dtype=np.int64)
+        context = multiprocessing.get_context("spawn")
+        ready, stop = context.Event(), context.Event()
+        receiver = context.Process(target=receive, args=(memory.name, count, ready, stop))
+        receiver.start()
         process = subprocess.Popen(command)
         try:
-            if not self._wait_connected(process):
+            if not self._wait_connected(process, ready):
                 raise RuntimeError(f"node did not come up: {' '.join(command)}")
             achieved = self._stream(count, rate, sent_ns)
             deadline = time.monotonic() + 10
-            while (self.received_ns == 0).any() and time.monotonic() < deadline:
+            while (received_ns == 0).any() and time.monotonic() < deadline:
                 time.sleep(0.05)
         finally:
             process.send_signal(signal.SIGINT)
@@ -106,11 +152,17 @@ class Client:
                 process.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 process.kill()
-        got = self.received_ns > 0
-        latency_ms = (self.received_ns[got] - sent_ns[got]) / 1e6
+            stop.set()
+            receiver.join(timeout=30)
+        got = received_ns > 0
+        latency_ms = (received_ns[got] - sent_ns[got]) / 1e6
         p50, p99, worst = np.percentile(latency_ms, [50, 99, 100]) if got.any() else [math.nan] * 3
+        lost = int(count - got.sum())
+        del received_ns
+        memory.close()
+        memory.unlink()
         return {
-            "lost": int(count - got.sum()),
+            "lost": lost,
             "count": count,
             "achieved": achieved,
             "p50": p50,
@@ -119,12 +171,9 @@ class Client:
             "exit": process.returncode,
         }
 
-    def _wait_connected(self, process) -> bool:
+    def _wait_connected(self, process, ready) -> bool:
         deadline = time.monotonic() + 60
-        while (
-            self.node.count_publishers("/parerr/pose_error") == 0
-            or self.publisher.get_subscription_count() == 0
-        ):
+        while not ready.is_set() or self.publisher.get_subscription_count() == 0:
             if time.monotonic() > deadline or process.poll() is not None:
                 return False
             time.sleep(0.05)
@@ -144,16 +193,14 @@ class Client:
         start = time.monotonic_ns()
         for index in range(count):
             due = start + index * period_ns
-            while (now := time.monotonic_ns()) < due:
-                if due - now > 200_000:
-                    time.sleep((due - now - 100_000) / 1e9)
+            pause = due - time.monotonic_ns()
+            if pause > 0:
+                time.sleep(pause / 1e9)
             stamp.sec, micro = divmod(index, 1_000_000)
             stamp.nanosec = micro * 1000
             position.x, position.y = poses[index, 0], poses[index, 1]
-            orientation.z, orientation.w = (
-                math.sin(poses[index, 2] / 2),
-                math.cos(poses[index, 2] / 2),
-            )
+            half = poses[index, 2] / 2
+            orientation.z, orientation.w = math.sin(half), math.cos(half)
             sent_ns[index] = time.monotonic_ns()
             publish(message)
         return count / ((time.monotonic_ns() - start) / 1e9)
@@ -161,7 +208,7 @@ class Client:
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
         rclpy.try_shutdown()
 
 

@@ -14,12 +14,12 @@ import sys
 from collections.abc import Callable
 
 from ..accuracy import DesignError
-from . import demo, log_commands, node_commands, offline
+from . import demo, log_commands, node_commands, offline, study_command
 
 Command = Callable[[argparse.Namespace, argparse.ArgumentParser], int]
 
 #: Modules whose ``add_commands`` builds the sub-parsers, in ``--help`` order.
-COMMAND_MODULES = (offline, node_commands, log_commands, demo)
+COMMAND_MODULES = (offline, study_command, node_commands, log_commands, demo)
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:

@@ -19,6 +19,7 @@ import math
 import time
 
 from geometry_msgs.msg import Pose2D, PoseStamped
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 
 from parerr_msgs.msg import PoseError
@@ -29,7 +30,12 @@ from .conversions import evaluate_commanded, yaw_from_quaternion
 from .diagnostics import DiagnosticsState
 from .parameters import NodeSettings
 
+RCLError = rclpy_implementation.RCLError
+
 POSE_TYPES = {"PoseStamped": PoseStamped, "Pose2D": Pose2D}
+
+#: Most poses answered in one executor callback; then timers and services get their turn.
+MAX_BURST = 256
 
 
 class PoseStream:
@@ -62,11 +68,29 @@ class PoseStream:
         self._log = log
 
     def _on_pose(self, raw: bytes, info: dict) -> None:
+        self._answer(raw, info)
+        # Poses that queued up meanwhile are taken here, not through another executor round:
+        # one round costs more than answering a pose, so under load the node answers bursts
+        # at a higher rate and catches up instead of falling further behind.
+        handle = self.subscription.handle
+        for _ in range(MAX_BURST - 1):
+            with handle:
+                taken = handle.take_message(self.pose_class, True)
+            if taken is None:
+                return
+            self._answer(*taken)
+
+    def _answer(self, raw: bytes, info: dict) -> None:
         started = time.perf_counter()
         header, x, y, phi, reason = self._read(raw)
         result = evaluate_commanded(self._evaluator, x, y, phi, reason)
         reply = cdr.encode_pose_error(header, result, time.perf_counter() - started)
-        self.publisher.publish(reply)
+        try:
+            self.publisher.publish(reply)
+        except RCLError:
+            # The middleware refused the reply (its queue to a reader that does not keep up is
+            # full): the pose is counted as dropped, the node goes on.
+            self._diagnostics.add_dropped(1)
         log = self._log
         if log is not None:
             now_ns = time.time_ns()
