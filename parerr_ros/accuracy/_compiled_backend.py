@@ -38,6 +38,7 @@ from ._kernel_analysis import (
     N_INT_OUT,
     analyse_poses,
 )
+from ._kernel_corners import corner_poses
 from ._kernel_legs import AVAILABLE as AVAILABLE  # numba present and not disabled
 from ._kernel_legs import pack_design
 from .box import box_edge_interiors
@@ -115,6 +116,15 @@ def _pack(design: RobotDesign) -> tuple[np.ndarray, np.ndarray]:
     return entry[1], entry[2]
 
 
+def _kernel(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats) -> None:
+    """One kernel call on a block: the corners-only kernel for ``corners``, else the full
+    analysis."""
+    if method_code == METHOD_CODES["corners"]:
+        corner_poses(prm, kinds, poses, fout, iout, stats)
+    else:
+        analyse_poses(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
+
+
 def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
     """Kernel outputs (fout, iout) for poses (N, 3), split over threads when worth it."""
     count = len(poses)
@@ -123,7 +133,7 @@ def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
     threads = thread_count()
     if threads == 1 or count < 2 * THREAD_BLOCK_POSES:
         stats = np.zeros(4, dtype=np.int64)
-        analyse_poses(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
+        _kernel(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
         _add_newton_stats(stats)
         return fout, iout
     block = max(THREAD_BLOCK_POSES, -(-count // (8 * threads)))
@@ -131,7 +141,7 @@ def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
     def work(start):
         rows = slice(start, start + block)
         stats = np.zeros(4, dtype=np.int64)
-        analyse_poses(
+        _kernel(
             prm, kinds, poses[rows], method_code, interior, n_inner, fout[rows], iout[rows], stats
         )
         return stats
@@ -177,7 +187,7 @@ def pose_evaluator(design: RobotDesign, method: str, edge_points: int):
         fout = np.empty((1, N_FLOAT_OUT))
         iout = np.empty((1, N_INT_OUT), dtype=np.uint8)
         stats = np.zeros(4, dtype=np.int64)
-        analyse_poses(prm, kinds, poses, code, interior, n_inner, fout, iout, stats)
+        _kernel(prm, kinds, poses, code, interior, n_inner, fout, iout, stats)
         return decode(design, poses, method, edge_points, fout, iout)
 
     return evaluate

@@ -59,13 +59,13 @@ from ._kernel_legs import (
 from .results import MethodUsed, Reason, Status
 
 
-def _drop_stale_cache() -> None:
+def drop_stale_cache(module_file: str, *inlined: str) -> None:
     """numba's on-disk cache of a function watches only that function's own file: drop the
-    cached kernels of this module when the leg stage they inline (``_kernel_legs.py``) is newer.
-    """
-    here = Path(__file__)
+    cached kernels of the kernel module ``module_file`` when a file whose functions they
+    inline (``_kernel_legs.py``, and the files ``inlined``) is newer."""
+    here = Path(module_file)
     try:
-        legs_changed = Path(_kernel_legs.__file__).stat().st_mtime
+        legs_changed = max(Path(f).stat().st_mtime for f in (_kernel_legs.__file__, *inlined))
         for index in (here.parent / "__pycache__").glob(f"{here.stem}.*.nbi"):
             if index.stat().st_mtime < legs_changed:
                 index.unlink(missing_ok=True)
@@ -73,7 +73,7 @@ def _drop_stale_cache() -> None:
         pass
 
 
-_drop_stale_cache()
+drop_stale_cache(__file__)
 
 # Methods.
 M_CORNERS, M_EDGES, M_AUTO = 0, 1, 2
@@ -210,9 +210,17 @@ def analyse_one(prm, kinds, x0, y0, p0, method, interior, n_inner, fo, io, scrat
     fo[F_MINT2] = min_type2
     if not check_stage(prm, min_type2, min_type1, type2_flip, type1_flip, all_corners_ok, fo, io):
         return
+    best_pos, best_ori = corner_maxima(prm, x0, y0, p0, corners, fo)
+    if method == M_CORNERS:
+        # The section III conditions only choose between corners and edges: not evaluated
+        # (parallel/meet stay 0, the direction variations NaN, as in the numpy backend).
+        io[I_POSMETHOD] = U_CORNERS
+        io[I_ORIMETHOD] = U_CORNERS
+        fo[F_MAXPOS] = best_pos
+        fo[F_MAXORI] = best_ori
+        return
     any_parallel, any_meet = wrench_stage(wrench, values[0], values[1], io)
     any_direction = direction_stage(prm, corners, jac[1], fo)
-    best_pos, best_ori = corner_maxima(prm, x0, y0, p0, corners, fo)
 
     if method == M_EDGES:
         edges_position = True

@@ -128,7 +128,8 @@ def _analyse_chunk(design, nominal, q0, indices, method, edge_points, result: Po
     keep = np.flatnonzero(ok)
     nominal, q0, indices, jacobian = nominal[keep], q0[keep], indices[keep], jacobian[keep]
     corner_poses = box.poses[keep]
-    _record_conditions(design, nominal, q0, jacobian, box, keep, indices, result)
+    if method != "corners":  # the conditions only choose between corners and edges
+        _record_conditions(design, nominal, q0, jacobian, box, keep, indices, result)
 
     position, orientation = pose_errors(corner_poses, nominal)  # (n, 8)
     points = corners

@@ -169,7 +169,9 @@ class PoseErrors:
         parallel_wrenches: (N, 3) the pair (1-2, 1-3, 2-3) can become parallel in the box.
         wrenches_meet_centre: (N, 3) the pair can meet at the platform centre in the box.
         direction_variation: (N, 3) largest change of the direction of dX/dq_i along a box
-            edge on which only q_i moves [rad].
+            edge on which only q_i moves [rad]. These three (the section III conditions)
+            are evaluated for ``edges``, ``auto`` and ``exhaustive`` only: with ``corners``
+            they stay False / NaN.
         min_type2_measure: (N,) smallest |normalised det A| over nominal and corners.
         method: method requested; edge_points: points per edge used by edges/auto.
     """

@@ -1,0 +1,349 @@
+"""Compiled kernel, part 1: numba switch, packed design parameters, leg stage (numba, optional).
+
+The leg models of :mod:`.legs` and the kinematics of :mod:`.kinematics` for one pose, formula
+for formula: inverse kinematics of a leg, the closure equations F(X, q) with A = dF/dX and
+diag B = dF/dq, 3x3 solves, the forward Jacobian and Newton's method with the numpy path's
+stopping rule (every step below 1e-15, at most 30 steps) and convergence tests. The analysis
+stages that use them are in :mod:`._kernel_analysis`.
+
+numba is optional: :data:`AVAILABLE` is False when it is not installed or when the environment
+variable ``PARERR_NO_NUMBA`` is set to anything but ``""``/``"0"``; the numpy backend is used
+then, and :func:`jit` leaves functions as plain Python. Compiled code is cached on disk
+(``cache=True``): the first call in a fresh checkout takes a few seconds, later processes load
+it in well under a second. Functions are compiled ``nogil`` so that blocks of poses can run on
+several Python threads.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+DISABLED_BY_ENV = os.environ.get("PARERR_NO_NUMBA", "").strip() not in ("", "0")
+
+try:
+    if DISABLED_BY_ENV:
+        raise ImportError("disabled by PARERR_NO_NUMBA")
+    import numba
+except ImportError:  # pragma: no cover - exercised in the PARERR_NO_NUMBA test
+    numba = None
+
+#: True when the compiled kernel can be used.
+AVAILABLE = numba is not None
+
+if AVAILABLE:
+    #: Compiles a kernel function (cached on disk, without the GIL).
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    #: As :data:`jit`, inlined into its callers (numba IR inlining): small hot helpers and
+    #: the analysis stages.
+    jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+else:  # pragma: no cover
+
+    def jit(function):
+        return function
+
+    jit_inline = jit
+
+
+# ------------------------------------------------------------------ packed parameters
+# Leg kinds.
+RPR0, RPR1, PRR, RRR = 0, 1, 2, 3
+KIND_CODES = {("RPR", 0): RPR0, ("RPR", 1): RPR1, ("PRR", 0): PRR, ("RRR", 0): RRR}
+
+# Offsets into the float parameter vector (per-leg blocks of 3 or 3 x 2 values).
+P_BASE = 0  # A_i (x, y)
+P_PLAT = 6  # c_i (x, y)
+P_GUIDE = 12  # u_i (x, y), PRR
+P_LINK = 18  # L_i, PRR
+P_L1 = 21  # l1_i, RRR
+P_L2 = 24  # l2_i, RRR
+P_MODE = 27  # working mode, +-1
+P_LOW = 30  # joint limits
+P_HIGH = 33
+P_CENTRE = 36  # centre of the angle-wrapping window
+P_EPS = 39  # joint-error bounds
+P_T1SCALE = 42  # Type 1 length scales
+P_SCALE = 45  # platform scale
+P_RESTOL = 46  # residual tolerance of the convergence test
+P_T2THR = 47
+P_T1THR = 48
+P_DIRTHR = 49
+N_PARAMS = 50
+
+#: Newton stopping rule, as in kinematics.direct_kinematics_newton.
+NEWTON_TOLERANCE = 1e-15
+NEWTON_MAX_ITERATIONS = 30
+
+
+def pack_design(design) -> tuple[np.ndarray, np.ndarray]:
+    """Float parameter vector and leg kind codes of a design, for the kernel."""
+    prm = np.zeros(N_PARAMS)
+    kinds = np.zeros(3, dtype=np.int64)
+    for i, leg in enumerate(design.legs):
+        kinds[i] = KIND_CODES[leg.kind]
+        prm[P_BASE + 2 * i : P_BASE + 2 * i + 2] = leg.base
+        prm[P_PLAT + 2 * i : P_PLAT + 2 * i + 2] = leg.platform
+        if leg.guide is not None:
+            prm[P_GUIDE + 2 * i : P_GUIDE + 2 * i + 2] = leg.guide
+        prm[P_LINK + i] = leg.link_length
+        prm[P_L1 + i] = leg.proximal_length
+        prm[P_L2 + i] = leg.distal_length
+        prm[P_MODE + i] = leg.mode
+        low, high = leg.joint_limits
+        prm[P_LOW + i], prm[P_HIGH + i] = low, high
+        prm[P_CENTRE + i] = 0.5 * (low + high) if np.isfinite(low) and np.isfinite(high) else 0.0
+        if leg.actuated_is_prismatic:
+            prm[P_T1SCALE + i] = 1.0
+        elif leg.kind == ("RRR", 0):
+            prm[P_T1SCALE + i] = leg.proximal_length
+        else:
+            prm[P_T1SCALE + i] = design.base_scale
+    prm[P_EPS : P_EPS + 3] = design.eps
+    scale = design.platform_scale
+    prm[P_SCALE] = scale
+    prm[P_RESTOL] = 1e-12 * max(scale, 1.0) ** 2
+    prm[P_T2THR] = design.analysis.type2_threshold
+    prm[P_T1THR] = design.analysis.type1_threshold
+    prm[P_DIRTHR] = design.analysis.direction_threshold
+    return prm, kinds
+
+
+# ------------------------------------------------------------------ small helpers
+
+
+@jit_inline
+def finite3(x, y, p):
+    return math.isfinite(x) and math.isfinite(y) and math.isfinite(p)
+
+
+@jit
+def numpy_mod(a, b):
+    """numpy's floating ``np.mod`` (result has the sign of b)."""
+    mod = np.fmod(a, b)
+    if mod != 0.0:
+        if (b < 0.0) != (mod < 0.0):
+            mod += b
+    else:
+        mod = math.copysign(0.0, b)
+    return mod
+
+
+@jit
+def wrap(angle, centre):
+    return centre + numpy_mod(angle - centre + math.pi, 2.0 * math.pi) - math.pi
+
+
+@jit
+def sign(value):
+    """np.sign: -1, 0, 1, NaN for NaN."""
+    if value > 0.0:
+        return 1.0
+    if value < 0.0:
+        return -1.0
+    if value == 0.0:
+        return 0.0
+    return math.nan
+
+
+#: Largest |theta - theta0| for which sincos_near uses its series (else libm).
+SERIES_LIMIT = 1e-2
+# Taylor coefficients (multiplications: divisions would dominate the kernel's time).
+_S3, _S5, _S7 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0
+_C4, _C6, _C8 = 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0
+
+
+@jit_inline
+def sincos_near(theta, theta0, sin0, cos0):
+    """(sin theta, cos theta) from those of a nearby theta0: angle addition with the Taylor
+    series of the small difference (to 1-2 ulp; libm when the difference is not small)."""
+    d = theta - theta0
+    if not abs(d) <= SERIES_LIMIT:
+        return math.sin(theta), math.cos(theta)
+    d2 = d * d
+    sin_d = d + d * d2 * (_S3 + d2 * (_S5 + d2 * _S7))
+    cos_d = 1.0 + d2 * (-0.5 + d2 * (_C4 + d2 * (_C6 + d2 * _C8)))
+    return sin0 * cos_d + cos0 * sin_d, cos0 * cos_d - sin0 * sin_d
+
+
+@jit
+def inverse_leg(kind, prm, i, cx, cy):
+    """legs.LegGeometry.inverse for one leg and one attachment point."""
+    dx = cx - prm[P_BASE + 2 * i]
+    dy = cy - prm[P_BASE + 2 * i + 1]
+    dist = math.hypot(dx, dy)
+    if kind == RPR0:
+        q = math.atan2(dy, dx)
+        if prm[P_MODE + i] < 0.0:
+            q = q + math.pi
+        return wrap(q, prm[P_CENTRE + i]) if dist > 0.0 else math.nan
+    if kind == RPR1:
+        return dist if dist > 0.0 else math.nan
+    if kind == PRR:
+        ux, uy = prm[P_GUIDE + 2 * i], prm[P_GUIDE + 2 * i + 1]
+        along = dx * ux + dy * uy
+        across = dx * -uy + dy * ux
+        square = prm[P_LINK + i] ** 2 - across**2
+        root = math.sqrt(square) if square >= 0.0 else math.nan
+        return along + prm[P_MODE + i] * root
+    l1, l2 = prm[P_L1 + i], prm[P_L2 + i]
+    cos_beta = (l1**2 + dist**2 - l2**2) / (2.0 * l1 * dist)
+    beta = math.acos(cos_beta) if abs(cos_beta) <= 1.0 else math.nan
+    q = math.atan2(dy, dx) + prm[P_MODE + i] * beta
+    return wrap(q, prm[P_CENTRE + i])
+
+
+@jit_inline
+def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B):
+    """F(X, q), A = dF/dX (row-major 9) and diag B = dF/dq at one pose (kinematics.py);
+    the pose is (x, y) and the sine and cosine of its angle."""
+    for i in range(3):
+        px = prm[P_PLAT + 2 * i]
+        py = prm[P_PLAT + 2 * i + 1]
+        lx = cos_p * px - sin_p * py
+        ly = sin_p * px + cos_p * py
+        dx = x + lx - prm[P_BASE + 2 * i]
+        dy = y + ly - prm[P_BASE + 2 * i + 1]
+        kind = kinds[i]
+        qi = q[i]
+        if kind == RPR0:
+            s, c = sq[i], cq[i]
+            f, gx, gy, fq = dx * s - dy * c, s, -c, dx * c + dy * s
+        elif kind == RPR1:
+            f, gx, gy, fq = 0.5 * (dx**2 + dy**2 - qi**2), dx, dy, -qi
+        elif kind == PRR:
+            ux, uy = prm[P_GUIDE + 2 * i], prm[P_GUIDE + 2 * i + 1]
+            rx = dx - qi * ux
+            ry = dy - qi * uy
+            f = 0.5 * (rx**2 + ry**2 - prm[P_LINK + i] ** 2)
+            gx, gy, fq = rx, ry, -(rx * ux + ry * uy)
+        else:
+            l1 = prm[P_L1 + i]
+            rx = dx - l1 * cq[i]
+            ry = dy - l1 * sq[i]
+            f = 0.5 * (rx**2 + ry**2 - prm[P_L2 + i] ** 2)
+            gx, gy, fq = rx, ry, -(rx * (l1 * -sq[i]) + ry * (l1 * cq[i]))
+        F[i] = f
+        A[3 * i] = gx
+        A[3 * i + 1] = gy
+        A[3 * i + 2] = lx * gy - ly * gx
+        B[i] = fq
+
+
+@jit_inline
+def det3(A):
+    return (
+        A[0] * (A[4] * A[8] - A[5] * A[7])
+        - A[1] * (A[3] * A[8] - A[5] * A[6])
+        + A[2] * (A[3] * A[7] - A[4] * A[6])
+    )
+
+
+@jit_inline
+def solve3(A, r0, r1, r2):
+    """Cramer's rule with the adjugate, as kinematics.solve3."""
+    a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
+    det = det3(A)
+    x0 = ((e * k - f * h) * r0 + (c * h - b * k) * r1 + (b * f - c * e) * r2) / det
+    x1 = ((f * g - d * k) * r0 + (a * k - c * g) * r1 + (c * d - a * f) * r2) / det
+    x2 = ((d * h - e * g) * r0 + (b * g - a * h) * r1 + (a * e - b * d) * r2) / det
+    return x0, x1, x2
+
+
+@jit
+def forward_jacobian(A, B, J):
+    """J = -A^-1 B (row-major 9), as kinematics.forward_jacobian."""
+    a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
+    det = det3(A)
+    adj = (
+        e * k - f * h,
+        c * h - b * k,
+        b * f - c * e,
+        f * g - d * k,
+        a * k - c * g,
+        c * d - a * f,
+        d * h - e * g,
+        b * g - a * h,
+        a * e - b * d,
+    )
+    for r in range(3):
+        for col in range(3):
+            J[3 * r + col] = -(adj[3 * r + col] / det) * B[col]
+
+
+@jit_inline
+def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
+    """Newton from (x, y, p); returns the pose, the convergence flag and the number of steps.
+    F, A, B are left at the returned pose. p0 is the nominal angle (sine and cosine given)
+    near which p stays."""
+    scale = prm[P_SCALE]
+    steps = 0
+    done = False
+    while True:  # one system call site: the kernel inlines this function twice
+        sin_p, cos_p = sincos_near(p, p0, sin_p0, cos_p0)
+        system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B)
+        if done or steps == NEWTON_MAX_ITERATIONS:
+            break  # F, A, B are at the returned pose
+        s0, s1, s2 = solve3(A, F[0], F[1], F[2])
+        x -= s0
+        y -= s1
+        p -= s2
+        steps += 1
+        # Stop when the step is below the tolerance; a non-finite pose stays non-finite
+        # (not converged, as in the numpy loop).
+        done = max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE or not finite3(x, y, p)
+    tol = prm[P_RESTOL]
+    converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol
+    return x, y, p, converged, steps
+
+
+@jit_inline
+def wrench_measures(prm, A, B, wrench, m):
+    """Unit wrench directions and lever arms of the three legs at box point m (into
+    wrench[m] as dir_x, dir_y, lever per leg), and the singularity measures there:
+    (kinematics.type2_measure, kinematics.type1_measure for legs 1, 2, 3)."""
+    inv_scale = 1.0 / prm[P_SCALE]
+    n0 = math.sqrt(A[0] ** 2 + A[1] ** 2)
+    n1 = math.sqrt(A[3] ** 2 + A[4] ** 2)
+    n2 = math.sqrt(A[6] ** 2 + A[7] ** 2)
+    a, b, c = A[0] / n0, A[1] / n0, A[2] / n0
+    d, e, f = A[3] / n1, A[4] / n1, A[5] / n1
+    g, h, k = A[6] / n2, A[7] / n2, A[8] / n2
+    wrench[m, 0], wrench[m, 1], wrench[m, 2] = a, b, c
+    wrench[m, 3], wrench[m, 4], wrench[m, 5] = d, e, f
+    wrench[m, 6], wrench[m, 7], wrench[m, 8] = g, h, k
+    c, f, k = c * inv_scale, f * inv_scale, k * inv_scale
+    type2 = a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g)
+    return (
+        type2,
+        B[0] / n0 / prm[P_T1SCALE],
+        B[1] / n1 / prm[P_T1SCALE + 1],
+        B[2] / n2 / prm[P_T1SCALE + 2],
+    )
+
+
+@jit
+def zero_in_range(values, count):
+    low = values[0]
+    high = values[0]
+    for n in range(1, count):
+        low = min(low, values[n])
+        high = max(high, values[n])
+    margin = 0.5 * (high - low)
+    return (low - margin <= 0.0) and (high + margin >= 0.0)
+
+
+@jit_inline
+def pose_distance(scale, ax, ay, ap, bx, by, bp):
+    dx = ax - bx
+    dy = ay - by
+    return math.sqrt(dx * dx + dy * dy) + scale * abs(ap - bp)
+
+
+@jit_inline
+def orientation_error(dp):
+    """|angle(exp(1j dp))|: |dp| wrapped into [0, pi]."""
+    if abs(dp) <= 3.0:
+        return abs(dp)
+    return abs(math.atan2(math.sin(dp), math.cos(dp)))
