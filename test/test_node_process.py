@@ -259,7 +259,8 @@ def test_sigterm_finalizes_the_log(tmp_path, client):
     assert "Traceback" not in stderr
     with AnyReader([log]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert counts == {"/commanded_pose": 20, "/parerr/pose_error": 20}
+    assert counts["/commanded_pose"] == 20 and counts["/parerr/pose_error"] == 20
+    assert set(counts) <= {"/commanded_pose", "/parerr/pose_error", "/diagnostics"}
 
 
 @pytest.mark.parametrize(

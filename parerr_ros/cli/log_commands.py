@@ -55,7 +55,17 @@ def add_commands(commands) -> dict:
     )
     info.add_argument("log", type=Path)
     info.add_argument("--json", action="store_true", help="print JSON")
-    return {"replay": cmd_replay, "log-info": cmd_log_info}
+    recover = commands.add_parser(
+        "log-recover",
+        help="write a finalized copy of a log whose writer was killed (every tool opens it)",
+        description="Copy every complete message of BROKEN.mcap (a log cut short by SIGKILL, a "
+        "crash or a full disk) into FIXED.mcap with a summary and footer, so that ros2 bag, "
+        "Foxglove, rosbags and mcap-ros2-support open it. Times, sequence numbers, schemas "
+        "and QoS metadata are kept byte for byte.",
+    )
+    recover.add_argument("log", type=Path, metavar="BROKEN.mcap", help="log to recover")
+    recover.add_argument("fixed", type=Path, metavar="FIXED.mcap", help="new file to write")
+    return {"replay": cmd_replay, "log-info": cmd_log_info, "log-recover": cmd_log_recover}
 
 
 def _pose_topic(info: dict, wanted: str | None, parser) -> str:
@@ -226,3 +236,23 @@ def print_log_info(path: Path) -> None:
         print(f"  recorded with robot {recorded.get('robot')}, method {recorded.get('method')}")
     if info.get("problem"):
         print(f"  warning: {info['problem']}")
+    if not info.get("complete", True):
+        print(
+            f"  this log was not finalized (its writer was stopped abruptly); most tools will "
+            f"refuse it: run  parerr log-recover {path} FIXED.mcap"
+        )
+
+
+def cmd_log_recover(args, parser) -> int:
+    from ..logs import recover
+
+    if not args.log.is_file():
+        parser.error(f"{args.log}: no such file")
+    if args.fixed.exists():
+        parser.error(f"{args.fixed}: exists already (recover writes a new file)")
+    if args.fixed.resolve() == args.log.resolve():
+        parser.error("FIXED.mcap must differ from BROKEN.mcap")
+    result = recover(args.log, args.fixed)
+    state = "was complete" if result["complete"] else f"was cut short ({result['problem']})"
+    print(f"wrote {args.fixed}: {result['message_count']} messages; {args.log} {state}")
+    return 0

@@ -32,6 +32,7 @@ class DiagnosticsState:
         self.dropped = 0
         self._dropped_reported = 0
         self.log_problem = ""
+        self.log_dropped = 0  # log messages the writer could not keep (set by the node)
         self.last = None
 
     def update(self, result) -> None:
@@ -69,6 +70,7 @@ class DiagnosticsState:
             status.message = message
             values = [KeyValue(key=f"poses {k}", value=str(v)) for k, v in self.counts.items()]
             values.append(KeyValue(key="poses dropped", value=str(self.dropped)))
+            values.append(KeyValue(key="log messages dropped", value=str(self.log_dropped)))
             if self.last is not None:
                 values += [
                     KeyValue(

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidTopicNameException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -42,7 +42,7 @@ from . import conversions, services
 from .diagnostics import DiagnosticsState
 from .parameters import ConfigError, declare_parameters, read_settings
 from .pose_stream import PoseStream
-from .workers import ComputeWorker
+from .workers import BrokenProcessPool, ComputeWorker
 
 
 class AccuracyNode(Node):
@@ -66,17 +66,24 @@ class AccuracyNode(Node):
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # resolve_service_name is not in every rclpy (Humble); "~/" is the node's own name.
         self.map_service_name = f"{self.get_fully_qualified_name()}/compute_error_map"
+        # Reentrant: every request is taken at once and queued for the worker (or refused when
+        # too many wait), so none waits unseen in the middleware's queue; the deeper service
+        # queue absorbs bursts until the executor takes them.
+        services_group = ReentrantCallbackGroup()
+        service_qos = QoSProfile(depth=services.SERVICE_QUEUE_DEPTH)
         self.map_service = self.create_service(
             ComputeErrorMap,
             "~/compute_error_map",
             self._on_map_request,
-            callback_group=MutuallyExclusiveCallbackGroup(),
+            qos_profile=service_qos,
+            callback_group=services_group,
         )
         self.batch_service = self.create_service(
             ComputePoseErrors,
             "~/compute_pose_errors",
             self._on_batch_request,
-            callback_group=MutuallyExclusiveCallbackGroup(),
+            qos_profile=service_qos,
+            callback_group=services_group,
         )
         # Latched: RViz/Foxglove joining later still get the last map.
         latched = QoSProfile(
@@ -93,6 +100,7 @@ class AccuracyNode(Node):
         }
         self._worker = ComputeWorker()
         self._map_calls = 0
+        self._worker_jobs = 0
         self.create_timer(settings.diagnostics_period, self._publish_diagnostics)
         if self._log is not None:
             pose_class = self.pose_stream.pose_class
@@ -100,6 +108,7 @@ class AccuracyNode(Node):
             depth = settings.qos_depth
             self._log.add_topic(self.pose_stream.subscription.topic_name, pose_class, depth)
             self._log.add_topic(self.pose_error_publisher.topic_name, PoseError, depth)
+            self._log.add_topic(self.diagnostics_publisher.topic_name, DiagnosticArray, 10)
             self.pose_stream.set_log(self._log)
         self.get_logger().info(
             f"{self.design.name} ({self.design.kind_label}), method {settings.method}: "
@@ -134,6 +143,28 @@ class AccuracyNode(Node):
 
     # ------------------------------------------------------------------ services
 
+    async def _in_worker(self, function, *args):
+        """``function(*args)`` computed in the worker, awaited without holding the executor.
+
+        Raises:
+            services.WorkerBusyError: too many requests already wait for the worker.
+            RuntimeError: the worker process died during the call (a new one is started).
+        """
+        if self._worker_jobs >= services.MAX_WAITING_JOBS:
+            raise services.WorkerBusyError(
+                f"{self._worker_jobs} requests already wait for the worker "
+                f"(at most {services.MAX_WAITING_JOBS}); try again later"
+            )
+        self._worker_jobs += 1
+        try:
+            return await services.await_worker(self.executor, self._worker.submit(function, *args))
+        except BrokenProcessPool:
+            message = "the worker process died during the computation; a new one is started"
+            self.get_logger().error(message)
+            raise RuntimeError(message) from None
+        finally:
+            self._worker_jobs -= 1
+
     async def _on_batch_request(self, request, response):
         method = request.method or self.settings.method
         problems = services.batch_request_problems(request, self.settings, method)
@@ -142,19 +173,13 @@ class AccuracyNode(Node):
             return response
         started = time.perf_counter()
         poses = np.column_stack([request.x, request.y, request.phi]).reshape(-1, 3)
+        edge_points = self.settings.edge_points
         try:
-            errors = await services.await_worker(
-                self.executor,
-                self._worker.submit(
-                    services.batch_in_worker,
-                    self.design,
-                    poses,
-                    method,
-                    self.settings.edge_points,
-                ),
+            errors = await self._in_worker(
+                services.batch_in_worker, self.design, poses, method, edge_points
             )
         except Exception as error:  # noqa: BLE001 - a failed batch must not stop the node
-            response.success, response.message = False, f"batch computation failed: {error!r}"
+            response.success, response.message = False, f"batch refused or failed: {error}"
             self.get_logger().error(response.message)
             return response
         elapsed = time.perf_counter() - started
@@ -172,7 +197,7 @@ class AccuracyNode(Node):
             await self._compute_map(request, response)
         except Exception as error:  # noqa: BLE001 - a failed map must not stop the node
             response.success = False
-            response.message = f"map computation failed: {error!r}"
+            response.message = f"map refused or failed: {error}"
             self.get_logger().error(response.message)
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self.settings.map_frame_id)
         self._log_call(conversions.map_message(response, call_id, header), call_id, answer=True)
@@ -188,16 +213,9 @@ class AccuracyNode(Node):
         self.get_logger().info(
             f"computing error map at phi = {request.phi:.6g} rad, step {step} m, {method}"
         )
-        reply = await services.await_worker(
-            self.executor,
-            self._worker.submit(
-                services.map_in_worker,
-                self.design,
-                request.phi,
-                step,
-                method,
-                self.settings.edge_points,
-            ),
+        edge_points = self.settings.edge_points
+        reply = await self._in_worker(
+            services.map_in_worker, self.design, request.phi, step, method, edge_points
         )
         conversions.fill_map_response(response, reply.error_map)
         self.get_logger().info(f"error map done: {response.message}")
@@ -211,12 +229,35 @@ class AccuracyNode(Node):
     # ------------------------------------------------------------------ diagnostics
 
     def _publish_diagnostics(self) -> None:
+        self._check_log()
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [self._diagnostics.status_message(self.design.name)]
         self.diagnostics_publisher.publish(array)
+        with self._log_lock:
+            if self._log is not None:  # drops and log problems are in the log too
+                self._log.write(self.diagnostics_publisher.topic_name, array)
 
     # ------------------------------------------------------------------ log
+
+    def _check_log(self) -> None:
+        """A log whose writes failed (disk full, I/O error) is stopped and reported, once."""
+        with self._log_lock:
+            log = self._log
+            if log is None:
+                return
+            self._diagnostics.log_dropped = log.dropped
+            if log.error is None:
+                return
+            self.pose_stream.set_log(None)
+            self._log = None
+        text = (
+            f"MCAP log {self.settings.mcap_path} stopped: {log.error}; poses are still "
+            "answered, and what was written before stays readable (parerr log-recover)"
+        )
+        self.get_logger().error(text)
+        self._diagnostics.set_log_problem(text)
+        log.close()
 
     def _log_call(self, message, call_id: int, answer: bool = False) -> None:
         """Log a map request (``ErrorMapRequest``) or its answer (``ErrorMap``)."""

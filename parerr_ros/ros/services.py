@@ -26,9 +26,17 @@ from . import conversions
 MAX_MAP_NODES = 4_000_000
 #: Finest map step accepted [m]; a finer one is refused (the grid would be absurd or empty).
 MIN_MAP_RESOLUTION = 1e-5
+#: Queue depth of both services: requests wait there only until the executor takes them.
+SERVICE_QUEUE_DEPTH = 100
+#: Requests that may wait for (or run in) the worker; one more is refused with a message.
+MAX_WAITING_JOBS = 32
 #: A batch with more poses than this is refused: its reply is one message per pose, which
 #: rclpy converts on the executor thread (about 10 µs per pose).
 MAX_BATCH_POSES = 20_000
+
+
+class WorkerBusyError(RuntimeError):
+    """Too many requests already wait for the worker."""
 
 
 @dataclass

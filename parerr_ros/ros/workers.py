@@ -10,13 +10,29 @@ a worker that died: the call in flight fails with ``BrokenProcessPool`` instead 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import signal
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
 __all__ = ["BrokenProcessPool", "ComputeWorker"]
+
+#: How often the worker checks that the node is still alive [s].
+PARENT_CHECK_PERIOD = 0.5
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: leave when the node is gone (SIGKILL gives it no chance to stop us)."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_PERIOD)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 class ComputeWorker:
@@ -29,7 +45,10 @@ class ComputeWorker:
 
     def _start(self) -> None:
         self._executor = ProcessPoolExecutor(
-            max_workers=1, mp_context=multiprocessing.get_context("spawn")
+            max_workers=1,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
         )
         # The process is created by the first submit; start it now, so the first map does not
         # pay for its imports.

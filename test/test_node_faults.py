@@ -1,0 +1,274 @@
+"""The node process under faults: bad configs, a full disk, SIGKILL, a dying worker, bursts of
+service calls, runtime parameter changes. Every request gets one answer; the node survives."""
+
+import math
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import QoSProfile
+from rosbags.highlevel import AnyReader
+from test_node_process import Client, stamped, start_node, stop, write_params
+
+from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
+from parerr_ros.cli import main as parerr_main
+
+NODE = Path(os.environ.get("VIRTUAL_ENV", ".venv")) / "bin" / "parerr_node"
+
+
+@pytest.fixture
+def client():
+    instance = Client()
+    yield instance
+    instance.close()
+
+
+def wait_for(condition, timeout=60.0, what="condition"):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+def call(client, service_type, name, request, timeout=180.0):
+    service = client.node.create_client(service_type, name)
+    assert service.wait_for_service(timeout_sec=30)
+    future = service.call_async(request)
+    wait_for(future.done, timeout, f"{name} reply")
+    return future.result()
+
+
+@pytest.mark.parametrize(
+    ("values", "text"),
+    [
+        ({"edge_points": 100_000_000}, "edge_points"),
+        ({"diagnostics_period": 1e-9}, "diagnostics_period"),
+        ({"qos_depth": 2**62}, "qos_depth"),
+        ({"qos_depth": -1}, "qos_depth"),
+        ({"map_resolution": -1.0}, "map_resolution"),
+        ({"pose_topic": "bad topic!!"}, "topic"),
+        ({"robot": "/etc/passwd"}, "robot"),
+    ],
+)
+def test_values_that_could_take_the_node_down_end_in_one_message(tmp_path, values, text):
+    process = start_node(write_params(tmp_path / "params.yaml", **values))
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 2, stderr
+    assert "Traceback" not in stderr
+    assert text in stderr and len(stderr.strip().splitlines()) <= 3
+
+
+def test_params_file_rcl_cannot_parse_ends_in_one_message(tmp_path):
+    params = tmp_path / "anchors.yaml"
+    params.write_text(
+        "base: &base\n  map_resolution: 0.005\nparerr:\n  ros__parameters:\n    <<: *base\n"
+    )
+    process = start_node(params)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 2, stderr
+    assert "Traceback" not in stderr and "params file" in stderr
+
+
+def test_runtime_parameter_changes_are_refused_with_a_reason(tmp_path, client):
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3prr"))
+    try:
+        client.wait_connected(process)
+        request = SetParameters.Request()
+        for name, value in (("robot", "paper-3rpr"), ("map_resolution", -1.0)):
+            kind = ParameterType.PARAMETER_STRING if isinstance(value, str) else 3
+            parameter_value = ParameterValue(type=kind)
+            if isinstance(value, str):
+                parameter_value.string_value = value
+            else:
+                parameter_value.double_value = value
+            request.parameters.append(Parameter(name=name, value=parameter_value))
+        response = call(client, SetParameters, "/parerr/set_parameters", request)
+        assert [result.successful for result in response.results] == [False, False]
+        assert all("read-only" in result.reason for result in response.results)
+        # ... and the node still answers with its own design.
+        client.publisher.publish(stamped(0, (0.0, 0.0, 0.0)))
+        wait_for(lambda: 1 in client.received, what="a pose answer")
+        assert "paper-3prr" not in client.received[1].status_detail
+        assert client.received[1].status == 0
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+
+
+def test_twenty_concurrent_map_calls_are_all_answered(tmp_path, client):
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3rpr"))
+    try:
+        client.wait_connected(process)
+        # A client's queue must fit its own burst too: with rclpy's default depth (10), the
+        # eleventh of twenty requests sent at once overwrites the first before it is sent.
+        service = client.node.create_client(
+            ComputeErrorMap, "/parerr/compute_error_map", qos_profile=QoSProfile(depth=100)
+        )
+        assert service.wait_for_service(timeout_sec=30)
+        futures = [
+            service.call_async(ComputeErrorMap.Request(phi=0.01 * k, resolution=0.02))
+            for k in range(20)
+        ]
+        wait_for(lambda: all(f.done() for f in futures), 300, "20 map replies")
+        responses = [f.result() for f in futures]
+        assert all(r.success for r in responses), [r.message for r in responses if not r.success]
+        assert sorted(round(r.phi, 6) for r in responses) == [round(0.01 * k, 6) for k in range(20)]
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+
+
+def worker_pids(pid: int) -> list[int]:
+    """Child processes of ``pid`` (the node's worker), from /proc."""
+    children = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        text = (task / "children").read_text().split()
+        children += [int(child) for child in text]
+    return children
+
+
+def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3rpr"))
+    try:
+        client.wait_connected(process)
+        service = client.node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
+        assert service.wait_for_service(timeout_sec=30)
+        slow = service.call_async(
+            ComputeErrorMap.Request(phi=0.0, resolution=0.001, method="exhaustive")
+        )
+        wait_for(lambda: worker_pids(process.pid), what="the worker process")
+        time.sleep(0.5)  # let the map reach the worker; the kill below is what matters
+        for pid in worker_pids(process.pid):
+            os.kill(pid, signal.SIGKILL)
+        wait_for(slow.done, 120, "the killed map's reply")
+        assert not slow.result().success
+        assert "worker process died" in slow.result().message
+        after = call(
+            client,
+            ComputeErrorMap,
+            "/parerr/compute_error_map",
+            ComputeErrorMap.Request(phi=0.0, resolution=0.02),
+        )
+        assert after.success and after.n_ok > 0
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+    assert "worker process died" in stderr
+
+
+def test_poses_are_answered_while_a_batch_runs(tmp_path, client):
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3prr"))
+    try:
+        client.wait_connected(process)
+        service = client.node.create_client(ComputePoseErrors, "/parerr/compute_pose_errors")
+        assert service.wait_for_service(timeout_sec=30)
+        n = 20_000
+        request = ComputePoseErrors.Request(
+            x=[0.01 * math.sin(k) for k in range(n)],
+            y=[0.0] * n,
+            phi=[0.0] * n,
+            method="edges",
+        )
+        future = service.call_async(request)
+        index = 0
+        answered_during = 0
+        while not future.done():
+            client.publisher.publish(stamped(index, (0.0, 0.0, 0.0)))
+            index += 1
+            time.sleep(0.01)
+            if not future.done():
+                answered_during = len(client.received)
+        assert future.result().success and len(future.result().results) == n
+        assert answered_during > 0  # the stream went on while the batch was computed
+        too_big = call(
+            client,
+            ComputePoseErrors,
+            "/parerr/compute_pose_errors",
+            ComputePoseErrors.Request(x=[0.0] * 20_001, y=[0.0] * 20_001, phi=[0.0] * 20_001),
+        )
+        assert not too_big.success and "split the batch" in too_big.message
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+
+
+def read_every_channel(path: Path) -> dict[str, int]:
+    """Messages per topic, every one decoded by rosbags and by mcap-ros2-support."""
+    counts: dict[str, int] = {}
+    with AnyReader([path]) as reader:
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    decoded: dict[str, int] = {}
+    with path.open("rb") as stream:
+        for _, channel, _, _ in make_reader(
+            stream, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages():
+            decoded[channel.topic] = decoded.get(channel.topic, 0) + 1
+    assert decoded == counts
+    return counts
+
+
+def test_sigkilled_log_is_recovered_and_read_by_both_readers(tmp_path, client):
+    log = tmp_path / "killed.mcap"
+    process = start_node(write_params(tmp_path / "params.yaml", mcap_path=str(log)))
+    client.wait_connected(process)
+    for index in range(200):
+        client.publisher.publish(stamped(index, (0.001 * index, 0.0, 0.0)))
+        time.sleep(0.005)
+    wait_for(lambda: len(client.received) == 200, what="200 answers")
+    time.sleep(2.5)  # more than the writer's flush interval: the poses are on disk
+    process.kill()
+    process.communicate(timeout=30)
+    info = subprocess.run(
+        [str(NODE.parent / "parerr"), "log-info", str(log)], capture_output=True, text=True
+    )
+    assert "parerr log-recover" in info.stdout
+    fixed = tmp_path / "fixed.mcap"
+    assert parerr_main(["log-recover", str(log), str(fixed)]) == 0
+    counts = read_every_channel(fixed)
+    assert counts["/commanded_pose"] == 200 and counts["/parerr/pose_error"] == 200
+
+
+def mount_tmpfs(folder: Path, size: str) -> bool:
+    folder.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)],
+        capture_output=True,
+    )
+    return done.returncode == 0
+
+
+def test_a_full_disk_stops_the_log_not_the_poses(tmp_path, client):
+    disk = tmp_path / "disk"
+    if not mount_tmpfs(disk, "256k"):
+        pytest.skip("cannot mount a tmpfs here (the writer's fault injection is in test_mcap_log)")
+    try:
+        log = disk / "full.mcap"
+        process = start_node(
+            write_params(tmp_path / "params.yaml", mcap_path=str(log), diagnostics_period=0.2)
+        )
+        client.wait_connected(process)
+        poses = 1500  # about 600 kB of log: the 256 kB disk fills on the way
+        for index in range(poses):
+            client.publisher.publish(stamped(index, (0.0001 * (index % 500), 0.0, 0.0)))
+            time.sleep(0.004)
+        wait_for(lambda: len(client.received) == poses, what="every pose answered")
+        code, stderr = stop(process)
+        assert code == 0, stderr
+        assert "Traceback" not in stderr
+        assert stderr.count("MCAP log") == 1 and "stopped" in stderr  # one ERROR line
+        fixed = tmp_path / "fixed.mcap"
+        assert parerr_main(["log-recover", str(log), str(fixed)]) == 0
+        counts = read_every_channel(fixed)
+        assert 0 < counts["/parerr/pose_error"] < poses
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)
