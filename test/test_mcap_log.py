@@ -475,13 +475,27 @@ def test_killed_process_loses_at_most_the_flush_interval(tmp_path):
     path = tmp_path / "kill.mcap"
     script = textwrap.dedent(
         f"""
-        import os, signal, time
+        import os, signal, sys, time, warnings
         from geometry_msgs.msg import Pose2D
-        from parerr_ros.logs import McapLogWriter
+        from parerr_ros.logs import McapLogWriter, iter_messages
         log = McapLogWriter({str(path)!r}, flush_interval_s=0.1)
         for i in range(100):
             log.write("/parerr/commanded_pose_2d", Pose2D(x=float(i)), log_time_ns={T0} + i)
-        time.sleep(1.0)  # > flush interval, no further writes: the flusher thread must act
+        # No further writes: only the flusher thread can put them on disk. Wait until the file
+        # holds all 100 (generous deadline, not a sleep guessed long enough), then die.
+        deadline = time.monotonic() + 60
+        while True:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    on_disk = sum(1 for _ in iter_messages({str(path)!r}))
+                except Exception:
+                    on_disk = 0
+            if on_disk == 100:
+                break
+            if time.monotonic() > deadline:
+                sys.exit(f"flusher did not write the messages: {{on_disk}} of 100 on disk")
+            time.sleep(0.05)
         os.kill(os.getpid(), signal.SIGKILL)
         """
     )

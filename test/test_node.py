@@ -19,7 +19,7 @@ from parerr_ros.maps import compute_error_map
 from parerr_ros.ros.node import AccuracyNode
 from parerr_ros.ros.parameters import ConfigError
 
-TIMEOUT = 20.0
+TIMEOUT = 60.0  # generous: a loaded CI machine must never hit it
 
 
 class Harness:
@@ -186,7 +186,9 @@ def test_map_service_matches_the_core_while_poses_keep_flowing(harness, prr):
     future = client.call_async(request)
     sent = 0
     backlog = []
+    deadline = time.monotonic() + 120.0
     while not future.done():
+        assert time.monotonic() < deadline, "no map response"
         harness.publisher.publish(pose_stamped(0.01, 0.02, 0.0, sent + 1))
         sent += 1
         time.sleep(0.02)

@@ -68,7 +68,9 @@ class Client:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("process_tester", context=self.context)
         self.received: dict[int, PoseError] = {}
-        self.node.create_subscription(PoseError, "/parerr/pose_error", self._on_error, 1000)
+        self.subscription = self.node.create_subscription(
+            PoseError, "/parerr/pose_error", self._on_error, 1000
+        )
         self.publisher = self.node.create_publisher(PoseStamped, "/commanded_pose", 1000)
         self.map_client = self.node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -79,16 +81,19 @@ class Client:
     def _on_error(self, message):
         self.received[message.header.stamp.nanosec] = message
 
-    def wait_connected(self, process):
-        deadline = time.monotonic() + 30
+    def wait_connected(self, process, communicate=True):
+        deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             if (
                 self.publisher.get_subscription_count() > 0
                 and self.node.count_publishers("/parerr/pose_error") > 0
+                # matched on this side too, else the first PoseErrors can be lost
+                and self.subscription.get_publisher_count() > 0
             ):
                 return
             if process.poll() is not None:
-                raise AssertionError(f"node exited: {process.communicate()[1]}")
+                stderr = process.communicate()[1] if communicate else "(stderr read elsewhere)"
+                raise AssertionError(f"node exited: {stderr}")
             time.sleep(0.05)
         raise AssertionError("node not discovered")
 
@@ -143,7 +148,7 @@ def test_node_process_end_to_end(tmp_path, client):
     process = start_node(params)
     try:
         client.wait_connected(process)
-        assert client.map_client.wait_for_service(timeout_sec=20)
+        assert client.map_client.wait_for_service(timeout_sec=60)
         poses, expected = commanded_poses()
         map_future = None
         for index, pose in enumerate(poses):
@@ -250,7 +255,7 @@ def test_sigterm_finalizes_the_log(tmp_path, client):
         client.wait_connected(process)
         for index in range(20):
             client.publisher.publish(stamped(index, (0.01 * index, 0.0, 0.0)))
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         while len(client.received) < 20 and time.monotonic() < deadline:
             time.sleep(0.05)
     finally:
@@ -332,7 +337,7 @@ def test_call_map_and_replay_against_a_running_node(tmp_path, client, prr):
         )
         assert replayed.returncode == 0, replayed.stderr
         assert "replayed 50 poses" in replayed.stdout
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         while len(client.received) < 50 and time.monotonic() < deadline:
             time.sleep(0.05)
     finally:
@@ -358,12 +363,34 @@ def test_ctrl_c_during_a_map_stops_cleanly(tmp_path, client):
         text=True,
         start_new_session=True,
     )
-    client.wait_connected(process)
-    assert client.map_client.wait_for_service(timeout_sec=20)
-    client.map_client.call_async(ComputeErrorMap.Request(phi=0.0, resolution=0.002, method="edges"))
-    time.sleep(1.0)
-    os.killpg(process.pid, signal.SIGINT)
-    _, stderr = process.communicate(timeout=30)
+    # stderr is read as it comes: the node logs "computing error map" once the request is in
+    # its MCAP log, just before the worker gets it: the moment to press Ctrl-C (not a sleep).
+    lines: list[str] = []
+    map_started = threading.Event()
+
+    def read_stderr():
+        for line in process.stderr:
+            lines.append(line)
+            if "computing error map" in line:
+                map_started.set()
+
+    stderr_reader = threading.Thread(target=read_stderr, daemon=True)
+    stderr_reader.start()
+    try:
+        client.wait_connected(process, communicate=False)
+        assert client.map_client.wait_for_service(timeout_sec=60)
+        client.map_client.call_async(
+            ComputeErrorMap.Request(phi=0.0, resolution=0.002, method="edges")
+        )
+        assert map_started.wait(timeout=60), "map never started: " + "".join(lines)
+        os.killpg(process.pid, signal.SIGINT)
+        process.wait(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        stderr_reader.join(timeout=30)
+    stderr = "".join(lines)
     assert process.returncode == 0, stderr
     assert "Traceback" not in stderr
     with AnyReader([log]) as reader:  # finalized, with the request that was in flight

@@ -9,6 +9,8 @@ a worker that died: the call in flight fails with ``BrokenProcessPool`` instead 
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing
 import os
 import signal
@@ -33,6 +35,29 @@ def _exit_with_parent(parent_pid: int) -> None:
         os._exit(0)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored (process-wide) for the block, then the previous action restored exactly.
+
+    Done with ``sigaction`` from libc rather than :func:`signal.signal`: rclpy installs its own
+    C-level SIGINT handler (it wakes the executor), which ``signal.signal`` cannot save, and
+    restoring Python's handler in its place would leave Ctrl-C to the next executor wake-up.
+    """
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        previous = ctypes.create_string_buffer(256)  # >= sizeof(struct sigaction)
+        ignore = ctypes.create_string_buffer(256)  # empty mask, no flags
+        ctypes.c_void_p.from_buffer(ignore).value = 1  # sa_handler, the first member = SIG_IGN
+        changed = libc.sigaction(signal.SIGINT, ignore, previous) == 0
+    except (OSError, AttributeError):  # no libc sigaction here: spawn as it is
+        changed = False
+    try:
+        yield
+    finally:
+        if changed:
+            libc.sigaction(signal.SIGINT, previous, None)
 
 
 class ComputeWorker:
@@ -61,17 +86,10 @@ class ComputeWorker:
         how to stop. A spawned worker spends a second or more importing before any of our code
         runs in it, so it must never see SIGINT: it inherits the ignored disposition through
         exec (a blocked mask would not do: multiprocessing clears it), and Python then installs
-        no KeyboardInterrupt handler in it. Only the main thread may change signal handlers; in
-        other threads (in-process tests) the worker is spawned as it is.
+        no KeyboardInterrupt handler in it.
         """
-        try:
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        except ValueError:
+        with _sigint_ignored():
             return self._executor.submit(function, *args)
-        try:
-            return self._executor.submit(function, *args)
-        finally:
-            signal.signal(signal.SIGINT, previous)
 
     def submit(self, function: Callable, *args) -> Future:
         """Run ``function(*args)`` in the worker; a dead worker is replaced first.
