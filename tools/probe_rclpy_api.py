@@ -64,7 +64,7 @@ def echo_main(executor_kind: str, raw: bool) -> int:
 
 def probe_executor(executor_kind: str, sig: signal.Signals, raw: bool, verbose=False) -> str:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from std_msgs.msg import String
 
     child = subprocess.Popen(
@@ -81,7 +81,17 @@ def probe_executor(executor_kind: str, sig: signal.Signals, raw: bool, verbose=F
     publisher = node.create_publisher(String, "/probe_in", 100)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+
+    def spin():
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass  # the context is shut down below, before the thread is joined
+
+    # Joined before exit: a spinning thread left at interpreter exit aborts the process
+    # ("terminate called without an active exception").
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     try:
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and (
@@ -115,9 +125,10 @@ def probe_executor(executor_kind: str, sig: signal.Signals, raw: bool, verbose=F
             how += ": " + err.strip().splitlines()[-1][:120]
         return f"{answered}; {how}"
     finally:
+        rclpy.try_shutdown(context=context)
+        spinner.join(timeout=5)
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def probe_in_process() -> list[tuple[str, str]]:
