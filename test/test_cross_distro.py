@@ -41,7 +41,7 @@ print(json.dumps({
 # What the writer's own installation says about those types.
 OWN_TYPES = """
 import json, sys
-from parerr_ros.mcap_log import message_definition, type_hash
+from parerr_ros.logs.types import message_definition, type_hash
 names = json.loads(sys.argv[1])
 print(json.dumps({n: [message_definition(n), type_hash(n)] for n in names}))
 """

@@ -14,7 +14,7 @@ does about it:
   :func:`spin` spins any executor until shutdown, an EventsExecutor through that loop.
 - Jazzy's EventsExecutor does not run coroutine (``async def``) callbacks: it hands the
   coroutine object to ``send_response`` (``TypeError``). Kilted's does.
-  :func:`events_executor_runs_coroutines` says which; the node's map service is a coroutine.
+  :func:`events_executor_runs_coroutines` says which; the node's service callbacks are coroutines.
 """
 
 from __future__ import annotations
