@@ -1,7 +1,8 @@
 """A log written under one ROS 2 distribution replays and verifies under the other.
 
-Needs both project venvs (.venv-jazzy and .venv-kilted, i.e. `make setup` for both); skipped
-otherwise, so it runs in CI during the second distribution's `make test` (.ci/run does both).
+Needs both project venvs (.venv-jazzy and .venv-kilted) set up and up to date (`make setup` for
+both); skipped otherwise, so it runs in CI during the second distribution's `make test` (.ci/run
+does both).
 In each direction the writer venv runs `parerr demo` (the real node, as `make run` does), and the
 reader venv runs `parerr replay --verify`, a plain `parerr replay`, and reads the schemas and
 type hashes back: they are the writer's, not the reader's.
@@ -18,11 +19,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 VENVS = {distro: ROOT / f".venv-{distro}" for distro in ("jazzy", "kilted")}
 HERE = next((d for d, v in VENVS.items() if Path(sys.prefix).resolve() == v.resolve()), None)
-READY = {d: (v / ".stamp-kernel").is_file() for d, v in VENVS.items()}
+
+
+def _up_to_date(distro: str) -> bool:
+    """Whether ``make setup ROS_DISTRO=distro`` has nothing to do (``make -q``: no command runs)."""
+    if not (VENVS[distro] / ".stamp-kernel").is_file():
+        return False
+    query = ["make", "-q", "-C", str(ROOT), f"ROS_DISTRO={distro}", "setup"]
+    return subprocess.run(query, capture_output=True).returncode == 0
+
 
 pytestmark = pytest.mark.skipif(
-    HERE is None or not all(READY.values()),
-    reason="needs both .venv-jazzy and .venv-kilted set up (make setup ROS_DISTRO=...)",
+    HERE is None or not all(_up_to_date(d) for d in VENVS),
+    reason="needs both .venv-jazzy and .venv-kilted set up and up to date "
+    "(make setup ROS_DISTRO=jazzy; make setup ROS_DISTRO=kilted)",
 )
 
 # What a reader finds in the log: per schema its definition text, per channel its type hash.
