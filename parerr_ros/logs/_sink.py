@@ -15,6 +15,11 @@ from mcap.writer import Writer as McapWriter
 
 from .types import MESSAGE_ENCODING, SCHEMA_ENCODING
 
+#: How often the thread takes the queued messages [s].
+BATCH_PERIOD_S = 0.02
+#: A queue this long wakes the thread at once.
+WAKE_QUEUE_MESSAGES = 2000
+
 
 class Sink:
     """The open file, the MCAP writer, the queue and the thread that owns both.
@@ -66,7 +71,11 @@ class Sink:
             self._items.append(item)
             self._queued_messages += 1
             self._queued_bytes += size
-            self._wake.notify()
+            # No wake-up per message: the thread takes what queued every BATCH_PERIOD_S, so a
+            # 1 kHz stream costs it a few wake-ups a second, not one per message (each would
+            # contend for the interpreter lock with the caller). A long queue wakes it early.
+            if self._queued_messages >= WAKE_QUEUE_MESSAGES:
+                self._wake.notify()
             return True
 
     def put_control(self, item: tuple) -> None:
@@ -95,9 +104,13 @@ class Sink:
         next_flush = time.monotonic() + self.interval_s
         while True:
             with self._wake:
-                while not self._items and not self.closed:
-                    if not self._wake.wait(max(0.0, next_flush - time.monotonic())):
-                        break  # timeout: time to flush
+                while not self.closed and len(self._items) < WAKE_QUEUE_MESSAGES:
+                    left = next_flush - time.monotonic()
+                    if left <= 0:
+                        break  # time to flush
+                    self._wake.wait(min(left, BATCH_PERIOD_S))
+                    if self._items:
+                        break
                 batch = list(self._items)
                 self._items.clear()
                 self._queued_messages = self._queued_bytes = 0
