@@ -346,7 +346,11 @@ def test_call_map_and_replay_against_a_running_node(tmp_path, client, prr):
     assert sorted(client.received) == list(range(1, 51))
     expected = compute_error_map(prr, math.radians(10), 0.02)
     grids = np.load(out / "errors.npz")
-    np.testing.assert_array_equal(grids["max_position_error"], expected.max_position_error)
+    # The node's worker and this process may run different backends (the compiled kernel is
+    # loaded only for work that pays for it): equal to rounding, statuses identical.
+    np.testing.assert_allclose(
+        grids["max_position_error"], expected.max_position_error, rtol=1e-9, atol=0
+    )
     np.testing.assert_array_equal(grids["status"], expected.status)
     assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     summary = json.loads(called.stdout)

@@ -99,8 +99,13 @@ def declare_parameters(node: Node) -> None:
         try:
             node.declare_parameter(name, default, _descriptor(name, text, default))
         except InvalidParameterTypeException:
-            kind = "number" if isinstance(default, float) else type(default).__name__
-            problems.append(f"{name}: must be a {kind} (default {default!r})")
+            if isinstance(default, float):
+                problems.append(
+                    f"{name}: must be a floating-point number, written with a decimal point "
+                    f"(e.g. {default!r})"
+                )
+            else:
+                problems.append(f"{name}: must be a {type(default).__name__} (e.g. {default!r})")
         except InvalidParameterValueException as error:
             low, high = BOUNDS[name]
             reason = str(error).split("Reason: ", 1)[-1]
