@@ -1,24 +1,26 @@
 #!/usr/bin/env python3
-"""Benchmark of the numerical core (``make bench``): speed as ratios against a naive baseline
-measured in the same run, plus latency and memory, each against its target.
+"""Benchmark of the numerical core (``make bench``), issue #12: speed against two fair
+baselines measured in the same run, the corner kernel against a frozen copy of the previous
+one, end-to-end ``parerr map`` and ``parerr pose`` processes, latency and memory.
 
-Figures (both paper robots, phi = 0, 1 mm grid):
+Both paper robots, phi = 0, 0.5 mm grid (the edge map: 1 mm). Every timed figure is repeated N
+times, interleaved (the machine is shared): min / median / max over the N runs; ratios are
+medians of the per-run ratios. Baselines (bench/baseline.py):
 
-- baseline: the naive implementation (bench/baseline.py: per pose, 8 corner solves with
-  scipy's fsolve from the nominal pose, in a Python loop) on a random subset of map nodes;
-- corners: throughput of ``compute_error_map(method="corners")``, >= 300x the baseline, same
-  answers as the baseline on its subset to 1e-9 relative;
-- edges: throughput of the n = 21 edge map, >= 10x the baseline's corner throughput; answers
-  checked against fsolve at all 236 edge points of a few poses, and against the numpy path;
-- latency: median of ``SinglePoseEvaluator.evaluate`` (the node's compute path: one pose in,
-  both errors out), design default method, <= 50 us;
-- memory: a map of >= 1,000,000 poses (3-PRR, finer grid) in a child process, peak RSS < 1 GB.
+- fsolve: per pose, 8 ``scipy.optimize.fsolve`` solves from the nominal pose on a scalar
+  closure residual per leg type (Python floats, math module), xtol 1e-14;
+- numpy: a plain vectorized numpy implementation of the 8 corners (Newton over poses x
+  corners, ``np.linalg.solve``), written from the paper's equations.
 
-Timings are the best of a few repeats (the machine may be shared); the baseline gets the same
-treatment. One line per figure; the exit status is 1 when a target or an answer check fails.
-Informational lines (no target) show the numpy fallback and the Newton step counts.
+Targets (exit status 1 when one is missed, or when an answer check fails, <= 1e-9 relative):
+compiled corner kernel >= 3x the frozen previous kernel (bench/reference_kernel/) on the same
+poses and threads; numpy fallback >= 1x the numpy baseline; ``parerr map --method corners``
+(0.5 mm) >= 8x the plain-numpy reference process (bench/e2e.py numpy), with the process's
+seconds broken down; ``parerr pose`` (one pose) <= 0.7 s wall, without importing numba; edge
+map >= 10x the fsolve baseline's corner throughput; single-pose latency <= 50 us; a map of
+>= 1,000,000 poses under 1 GB.
 
-    .venv/bin/python bench/run.py [--quick]
+    .venv/bin/python bench/run.py [--quick] [--runs N]
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ import platform
 import resource
 import subprocess
 import sys
+import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +42,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # the checkout's parerr_ros, installed or not
 
-from baseline import naive_edge_max_errors, naive_max_errors  # noqa: E402
+import reference_kernel  # noqa: E402
+from baseline import fsolve_max_errors, numpy_max_errors  # noqa: E402
 
 from parerr_ros.accuracy import (  # noqa: E402
     SinglePoseEvaluator,
@@ -48,15 +53,20 @@ from parerr_ros.accuracy import (  # noqa: E402
     local_max_errors,
     select_backend,
 )
-from parerr_ros.accuracy.workspace import polygon_area  # noqa: E402
+from parerr_ros.accuracy.box import box_edge_points  # noqa: E402
+from parerr_ros.accuracy.workspace import grid_points, polygon_area  # noqa: E402
 from parerr_ros.maps import compute_error_map  # noqa: E402
 
 ROBOTS = ("paper-3rpr", "paper-3prr")
 PHI = 0.0
-STEP = 1e-3  # [m]
+STEP = 0.5e-3  # [m], corner maps
+EDGE_STEP = 1e-3  # [m], edge maps
 EDGE_POINTS = 21
 
-CORNER_RATIO_TARGET = 300.0
+KERNEL_RATIO_TARGET = 3.0  # compiled corners vs the frozen previous kernel
+FALLBACK_RATIO_TARGET = 1.0  # numpy fallback vs the plain numpy baseline
+END_TO_END_TARGET = 8.0  # parerr map vs the plain-numpy reference process
+POSE_WALL_TARGET = 0.7  # [s], parerr pose, one pose
 EDGE_RATIO_TARGET = 10.0
 LATENCY_TARGET_US = 50.0
 MEMORY_TARGET_MB = 1024.0
@@ -82,6 +92,29 @@ def best_time(function, repeats: int):
         result = function()
         best = min(best, time.perf_counter() - started)
     return best, result
+
+
+def timed(function):
+    """(wall time [s], result) of one call."""
+    started = time.perf_counter()
+    result = function()
+    return time.perf_counter() - started, result
+
+
+def spread(values, spec: str = ",.0f", unit: str = "") -> str:
+    """min / median / max of values."""
+    values = np.asarray(values, dtype=float)
+    low, mid, high = values.min(), float(np.median(values)), values.max()
+    return f"{mid:{spec}}{unit} (min {low:{spec}}, max {high:{spec}})"
+
+
+def agreement(result, reference: np.ndarray, where) -> float:
+    """Largest relative difference of both maxima of ``result`` at ``where`` from
+    ``reference`` (n, 2)."""
+    return max(
+        relative_difference(result.max_position_error[where], reference[:, 0]),
+        relative_difference(result.max_orientation_error[where], reference[:, 1]),
+    )
 
 
 def relative_difference(a: np.ndarray, b: np.ndarray) -> float:
@@ -123,60 +156,146 @@ def map_nodes(error_map, count: int, seed: int) -> tuple[np.ndarray, tuple[np.nd
     return poses, (rows, cols)
 
 
-def bench_robot(name: str, quick: bool) -> None:
-    design = load_design(name)
-    repeats = 1 if quick else 3
+def grid_poses(design, step: float) -> np.ndarray:
+    """The map's poses (M, 3): grid nodes inside the workspace at phi = PHI."""
+    xs, ys, inside = grid_points(design.workspace, step)
+    rows, cols = np.nonzero(inside)
+    return np.column_stack([xs[cols], ys[rows], np.full(rows.size, PHI)])
 
-    # The corner map (also gives the nodes for the baseline subset).
-    seconds, corner_map = best_time(
-        lambda: compute_error_map(design, PHI, STEP, "corners"), repeats
-    )
-    inside = int((corner_map.status != 255).sum())
-    ok = int((corner_map.status == Status.OK).sum())
-    corner_rate = inside / seconds
 
-    # Baseline on a random subset of OK nodes, in rounds; best round.
-    rounds, per_round = (2, 20) if quick else (3, 40)
-    subset, where = map_nodes(corner_map, rounds * per_round, seed=1)
-    values, times = [], []
-    for r in range(rounds):
-        chunk = subset[r * per_round : (r + 1) * per_round]
-        started = time.perf_counter()
-        values.append(naive_max_errors(design, chunk))
-        times.append((time.perf_counter() - started) / len(chunk))
-    naive = np.vstack(values)
-    baseline_rate = 1.0 / min(times)
+def bench_corners(name: str, design, runs: int, quick: bool, executor) -> tuple[float, object]:
+    """Corner figures of one robot; returns the fsolve baseline's median rate and the map."""
+    threads = select_backend("corners", "compiled").thread_count() if compiled_available() else 1
+    poses = grid_poses(design, STEP)
+    rng = np.random.default_rng(7)
+    sample = poses[rng.choice(len(poses), size=min(len(poses), 20_000 if quick else 100_000))]
+    # Warm up every path (kernel cache loads, first-call costs), untimed.
+    corner_map = compute_error_map(design, PHI, STEP, "corners")
+    ok_rows, ok_cols = np.nonzero(corner_map.status == Status.OK)
+    pick = rng.choice(ok_rows.size, size=(runs, 30 if quick else 60), replace=False)
+    if compiled_available():
+        reference_kernel.run(design, poses[:100], threads, executor)
+    numpy_max_errors(design, sample[:100])
+    local_max_errors(design, sample[:100], "corners", backend="numpy")
+
+    rates = {key: [] for key in ("map", "kernel", "reference", "numpy", "fallback", "fsolve")}
+    fsolve_checks, seconds_map = [], []
+    for run in range(runs):
+        seconds, corner_map = timed(lambda: compute_error_map(design, PHI, STEP, "corners"))
+        seconds_map.append(seconds)
+        rates["map"].append(len(poses) / seconds)
+        if compiled_available():
+            seconds, kernel_result = timed(
+                lambda: local_max_errors(design, poses, "corners", backend="compiled")
+            )
+            rates["kernel"].append(len(poses) / seconds)
+            seconds, (fout, iout) = timed(
+                lambda: reference_kernel.run(design, poses, threads, executor)
+            )
+            rates["reference"].append(len(poses) / seconds)
+        seconds, plain = timed(lambda: numpy_max_errors(design, sample))
+        rates["numpy"].append(len(sample) / seconds)
+        seconds, fallback = timed(
+            lambda: local_max_errors(design, sample, "corners", backend="numpy")
+        )
+        rates["fallback"].append(len(sample) / seconds)
+        where = (ok_rows[pick[run]], ok_cols[pick[run]])
+        subset = np.column_stack([corner_map.xs[where[1]], corner_map.ys[where[0]]])
+        subset = np.column_stack([subset, np.full(len(subset), PHI)])
+        seconds, naive = timed(lambda subset=subset: fsolve_max_errors(design, subset))
+        rates["fsolve"].append(len(subset) / seconds)
+        fsolve_checks.append(agreement(corner_map, naive, where))
+    median = {key: float(np.median(value)) for key, value in rates.items() if value}
+
     report(
         "baseline",
-        f"{name}: naive fsolve corners {baseline_rate:.0f} poses/s ({min(times) * 1e3:.2f} ms/pose,"
-        f" {len(subset)} poses, best of {rounds} rounds)",
-    )
-    ratio = corner_rate / baseline_rate
-    report(
-        "corners",
-        f"{name}: map of {inside} poses ({ok} OK) in {seconds:.3f} s = {corner_rate:,.0f} poses/s"
-        f" = {ratio:.0f}x baseline (target >= {CORNER_RATIO_TARGET:.0f}x)",
-        ratio >= CORNER_RATIO_TARGET,
-    )
-    diff = max(
-        relative_difference(corner_map.max_position_error[where], naive[:, 0]),
-        relative_difference(corner_map.max_orientation_error[where], naive[:, 1]),
+        f"{name}: fsolve (scalar residual, xtol 1e-14) {spread(rates['fsolve'])} poses/s "
+        f"({pick.shape[1]} poses per run)",
     )
     report(
-        "corners",
-        f"{name}: answers vs baseline on its {len(subset)} poses: max relative difference "
-        f"{diff:.1e} (target <= {RELATIVE_TOLERANCE:g})",
-        diff <= RELATIVE_TOLERANCE,
+        "baseline",
+        f"{name}: plain numpy corners {spread(rates['numpy'])} poses/s ({len(sample):,} poses)",
     )
+    ok = fallback.status == Status.OK
+    diff = agreement(fallback, plain[ok], ok)
+    report(
+        "check",
+        f"{name}: answers: fsolve vs corner map {max(fsolve_checks):.1e}, plain numpy vs numpy "
+        f"fallback {diff:.1e} max relative difference (target <= {RELATIVE_TOLERANCE:g})",
+        max(fsolve_checks) <= RELATIVE_TOLERANCE and diff <= RELATIVE_TOLERANCE,
+    )
+    inside = int((corner_map.status != 255).sum())
+    report(
+        "corners",
+        f"{name}: corner map (compute_error_map, {inside:,} poses, {threads} threads) "
+        f"{spread(rates['map'])} poses/s in {spread(seconds_map, '.3f', ' s')} = "
+        f"{median['map'] / median['numpy']:.1f}x plain numpy, "
+        f"{median['map'] / median['fsolve']:.0f}x fsolve",
+    )
+    ratios = np.array(rates["fallback"]) / np.array(rates["numpy"])
+    report(
+        "fallback",
+        f"{name}: numpy fallback corners {spread(rates['fallback'])} poses/s = "
+        f"{spread(ratios, '.2f', 'x')} plain numpy (target >= {FALLBACK_RATIO_TARGET:g}x)",
+        float(np.median(ratios)) >= FALLBACK_RATIO_TARGET,
+    )
+    if compiled_available():
+        ok = kernel_result.status == Status.OK
+        diff = max(
+            relative_difference(kernel_result.max_position_error[ok], fout[ok, 3]),
+            relative_difference(kernel_result.max_orientation_error[ok], fout[ok, 4]),
+        )
+        same = bool(np.array_equal(kernel_result.status, iout[:, 0]))
+        ratios = np.array(rates["kernel"]) / np.array(rates["reference"])
+        report(
+            "kernel",
+            f"{name}: compiled corners {spread(rates['kernel'])} poses/s vs the frozen previous "
+            f"kernel {spread(rates['reference'])} poses/s on the same {len(poses):,} poses and "
+            f"{threads} threads = {spread(ratios, '.2f', 'x')} (target >= "
+            f"{KERNEL_RATIO_TARGET:g}x); same statuses {same}, maxima within {diff:.1e}",
+            float(np.median(ratios)) >= KERNEL_RATIO_TARGET and same and diff <= RELATIVE_TOLERANCE,
+        )
+        kernel_bounds(name, design, poses, median["kernel"], threads)
+    return median["fsolve"], corner_map
+
+
+def kernel_bounds(name: str, design, poses: np.ndarray, rate: float, threads: int) -> None:
+    """What bounds the compiled corner kernel: Newton steps, thread scaling, memory traffic."""
+    backend = select_backend("corners", "compiled")
+    backend.NEWTON_STATS[:] = 0
+    os.environ["PARERR_THREADS"] = "1"
+    try:
+        one = min(timed(lambda: local_max_errors(design, poses, "corners"))[0] for _ in range(2))
+    finally:
+        del os.environ["PARERR_THREADS"]
+    steps = backend.NEWTON_STATS[0] / max(1, backend.NEWTON_STATS[1])
+    per_pose_ns = one / len(poses) * 1e9
+    cores = len(os.sched_getaffinity(0))
+    # Per pose: 3 inputs + 16 + 11 bytes of output columns, ~160 B; a few MB/s per thread.
+    traffic = rate * (3 * 8 + 16 * 8 + 11) / 1e6
+    report(
+        "bound",
+        f"{name}: corner kernel bound by the Newton chains: {steps:.2f} steps per corner solve "
+        f"(2 is the floor of the 1e-15 step rule: one step, one that confirms), 8 solves per "
+        f"pose, {per_pose_ns:.0f} ns per pose on 1 thread; {threads} threads give "
+        f"{rate * one / len(poses):.2f}x of 1 thread (machine shared, {cores} cores); "
+        f"memory traffic {traffic:.0f} MB/s, far below the memory bandwidth",
+    )
+
+
+def bench_robot(name: str, quick: bool, runs: int, executor) -> None:
+    design = load_design(name)
+    repeats = 1 if quick else 2
+    baseline_rate, corner_map = bench_corners(name, design, runs, quick, executor)
 
     # The edge map (the numpy fallback would need many minutes: timed on a subset there).
     solves = 8 + 12 * (EDGE_POINTS - 2)
     if compiled_available():
         seconds, edge_map = best_time(
-            lambda: compute_error_map(design, PHI, STEP, "edges", EDGE_POINTS),
-            max(1, repeats - 1),
+            lambda: compute_error_map(design, PHI, EDGE_STEP, "edges", EDGE_POINTS), repeats
         )
-        edge_rate, what = inside / seconds, f"map in {seconds:.3f} s"
+        inside = int((edge_map.status != 255).sum())
+        edge_rate, what = inside / seconds, f"map of {inside:,} poses in {seconds:.3f} s (best)"
     else:
         part, part_where = map_nodes(corner_map, 2000, seed=6)
         seconds, part_result = best_time(
@@ -191,16 +310,16 @@ def bench_robot(name: str, quick: bool) -> None:
         edge_map.max_orientation_error[part_where] = part_result.max_orientation_error
         edge_map.status[part_where] = part_result.status
         edge_rate, what = len(part) / seconds, f"subset of {len(part)} poses in {seconds:.3f} s"
-    ratio = edge_rate / baseline_rate
+    ratio = edge_rate / baseline_rate  # the fsolve baseline's corner throughput
     report(
         "edges",
         f"{name}: n={EDGE_POINTS} ({solves} solves/pose) {what} = "
-        f"{edge_rate:,.0f} poses/s = {ratio:.1f}x baseline corners (target >= "
+        f"{edge_rate:,.0f} poses/s = {ratio:.1f}x fsolve corners (target >= "
         f"{EDGE_RATIO_TARGET:.0f}x)",
         ratio >= EDGE_RATIO_TARGET,
     )
     few, few_where = map_nodes(edge_map, 2 if quick else 4, seed=2)
-    naive_edges = naive_edge_max_errors(design, few, EDGE_POINTS)
+    naive_edges = fsolve_max_errors(design, few, box_edge_points(EDGE_POINTS))
     diff = max(
         relative_difference(edge_map.max_position_error[few_where], naive_edges[:, 0]),
         relative_difference(edge_map.max_orientation_error[few_where], naive_edges[:, 1]),
@@ -249,26 +368,92 @@ def bench_robot(name: str, quick: bool) -> None:
         median <= LATENCY_TARGET_US,
     )
 
-    # Informational: the numpy fallback and the Newton step counts.
-    sample, _ = map_nodes(corner_map, 5000 if quick else 20000, seed=5)
-    seconds, _ = best_time(
-        lambda: local_max_errors(design, sample, "corners", EDGE_POINTS, backend="numpy"), 1
-    )
-    report(
-        "info",
-        f"{name}: numpy fallback corners {len(sample) / seconds:,.0f} poses/s = "
-        f"{len(sample) / seconds / baseline_rate:.0f}x baseline ({len(sample)} poses)",
-    )
+    # Informational: the Newton step counts of the full analysis.
     if compiled_available():
-        backend = select_backend("edges")
+        sample, _ = map_nodes(corner_map, 2000, seed=5)
+        backend = select_backend("edges", "compiled")
         backend.NEWTON_STATS[:] = 0
-        local_max_errors(design, sample[:2000], "edges", EDGE_POINTS)
+        local_max_errors(design, sample, "edges", EDGE_POINTS, backend="compiled")
         steps = backend.NEWTON_STATS
         report(
             "info",
             f"{name}: Newton steps per solve: corners {steps[0] / steps[1]:.2f} (from X0 + J dq),"
             f" edge points {steps[2] / steps[3]:.2f} (warm start from the previous edge points)",
         )
+
+
+def process_seconds(command: list[str]) -> tuple[float, str]:
+    """Wall time of a child process [s] and its stdout."""
+    started = time.perf_counter()
+    output = subprocess.run(command, capture_output=True, text=True, check=True)
+    return time.perf_counter() - started, output.stdout
+
+
+def parerr_command() -> list[str]:
+    return [sys.executable, "-c", "import sys; from parerr_ros.cli import main; sys.exit(main())"]
+
+
+def bench_end_to_end(name: str, runs: int, scratch: Path) -> None:
+    """parerr map --method corners (0.5 mm) against the plain-numpy reference process, and
+    the phase breakdown of the same work."""
+    parerr, reference, phases = [], [], []
+    cli = [*parerr_command(), "map", "--robot", name, "--phi-deg", "0", "--method", "corners"]
+    e2e = [sys.executable, str(HERE / "e2e.py")]
+    for run in range(runs):
+        out = scratch / f"{name}-{run}"
+        seconds, _ = process_seconds([*cli, "--step", str(STEP), "--out", str(out), "--json"])
+        parerr.append(seconds)
+        seconds, _ = process_seconds(
+            [*e2e, "numpy", "--robot", name, "--step", str(STEP), "--out", str(out / "ref")]
+        )
+        reference.append(seconds)
+        seconds, text = process_seconds(
+            [*e2e, "phases", "--robot", name, "--step", str(STEP), "--out", str(out / "ph")]
+        )
+        child = json.loads(text.strip().splitlines()[-1])
+        child["phases"] = {"interpreter start": seconds - child["in_process"], **child["phases"]}
+        child["wall"] = seconds
+        phases.append(child)
+    ratios = np.array(reference) / np.array(parerr)
+    report(
+        "e2e",
+        f"{name}: parerr map --method corners --step {STEP * 1e3:g} mm "
+        f"({phases[0]['poses']:,} poses): {spread(parerr, '.2f', ' s')} wall; plain-numpy "
+        f"reference process {spread(reference, '.2f', ' s')}; ratio {spread(ratios, '.1f', 'x')}"
+        f" (target >= {END_TO_END_TARGET:g}x)",
+        float(np.median(ratios)) >= END_TO_END_TARGET,
+    )
+    keys = list(phases[0]["phases"])
+    parts = ", ".join(f"{key} {np.median([p['phases'][key] for p in phases]):.2f}" for key in keys)
+    report(
+        "e2e",
+        f"{name}: where the seconds go (median of {runs} instrumented runs, "
+        f"{np.median([p['wall'] for p in phases]):.2f} s wall) [s]: {parts}",
+    )
+
+
+def bench_startup(runs: int) -> None:
+    """parerr pose for one pose: wall time, and numba not imported."""
+    pose = ["pose", "--robot", "paper-3prr", "--x", "0.05", "--y", "0.02", "--phi-deg", "10"]
+    walls = [process_seconds([*parerr_command(), *pose])[0] for _ in range(runs)]
+    _, text = process_seconds(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from parerr_ros.cli import main; main(sys.argv[1:]); "
+            "print('numba' in sys.modules, 'scipy.optimize' in sys.modules)",
+            *pose,
+        ]
+    )
+    numba_loaded, scipy_loaded = text.strip().splitlines()[-1].split()
+    median = float(np.median(walls))
+    report(
+        "startup",
+        f"parerr pose (one pose, paper-3prr): {spread(walls, '.2f', ' s')} wall over {runs} "
+        f"runs (target median <= {POSE_WALL_TARGET:g} s); numba imported: {numba_loaded}, "
+        f"scipy.optimize imported: {scipy_loaded}",
+        median <= POSE_WALL_TARGET and numba_loaded == "False",
+    )
 
 
 def peak_rss_mb() -> float:
@@ -331,14 +516,18 @@ def bench_memory() -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer repeats and samples")
+    parser.add_argument("--quick", action="store_true", help="fewer runs and samples")
+    parser.add_argument("--runs", type=int, default=None, help="runs per figure (default 5)")
     parser.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.memory_child:
         memory_child()
         return 0
+    runs = args.runs or (2 if args.quick else 5)
     started = time.perf_counter()
     report("machine", machine_line())
+    report("info", f"every timed figure: N = {runs} runs, median (min, max)")
+    bench_startup(max(runs, 5))
     load_started = time.perf_counter()
     SinglePoseEvaluator(load_design(ROBOTS[0]), "edges")  # compile or load the kernel
     if compiled_available():
@@ -346,8 +535,13 @@ def main() -> int:
         report("info", f"compiled kernel ready in {ready:.1f} s (first call: cache load/compile)")
     else:
         report("info", "numba missing or PARERR_NO_NUMBA set: numpy fallback, targets not expected")
-    for name in ROBOTS:
-        bench_robot(name, args.quick)
+    threads = select_backend("corners", "compiled").thread_count() if compiled_available() else 1
+    with ThreadPoolExecutor(max_workers=threads) as executor:
+        for name in ROBOTS:
+            bench_robot(name, args.quick, runs, executor)
+    with tempfile.TemporaryDirectory(prefix="parerr-bench-") as scratch:
+        for name in ROBOTS:
+            bench_end_to_end(name, max(1, runs // 2 + 1) if not args.quick else 1, Path(scratch))
     bench_memory()
     total = time.perf_counter() - started
     if failures:

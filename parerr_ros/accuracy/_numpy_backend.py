@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import kinematics
+from ._numpy_corners import solve_corners
 from .box import BATCH_SOLVES, box_corners, box_edge_interiors, pose_errors, solve_box
 from .design import RobotDesign
-from .exhaustive import exhaustive_max_errors
 from .results import (
     CORNER_NO_CONVERGENCE_TEXT,
     EDGE_NO_CONVERGENCE_TEXT,
@@ -91,7 +91,7 @@ def _analyse_chunk(design, nominal, q0, indices, method, edge_points, result: Po
     type1_nominal = kinematics.type1_measure(design, a0, b0)
 
     corners = box_corners()
-    box = solve_box(design, nominal, q0, jacobian, corners, with_jacobians=True)
+    box = solve_corners(design, nominal, q0, jacobian)  # = solve_box at the corners, faster
     type2 = kinematics.type2_measure(design, box.a_matrix)  # (n, 8)
     type1 = kinematics.type1_measure(design, box.a_matrix, box.b_diagonal)  # (n, 8, 3)
     with np.errstate(invalid="ignore"):
@@ -175,6 +175,8 @@ def _analyse_chunk(design, nominal, q0, indices, method, edge_points, result: Po
     result.orientation_method[indices] = ori_method
 
     if method == "exhaustive":
+        from .exhaustive import exhaustive_max_errors  # scipy.optimize: only when needed
+
         found = exhaustive_max_errors(design, nominal, q0, jacobian)
         better_pos = found.max_position_error >= result.max_position_error[indices]
         better_ori = found.max_orientation_error >= result.max_orientation_error[indices]

@@ -97,6 +97,28 @@ class LegGeometry:
         tangent = self.proximal_length * np.stack([-np.sin(q), np.cos(q)], axis=-1)
         return r, -np.einsum("...k,...k->...", r, tangent)
 
+    def closure_terms(
+        self, cx: np.ndarray, cy: np.ndarray, q: np.ndarray, sin_q=None, cos_q=None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`constraint` and :meth:`gradients` component-wise: (f, df/dCx, df/dCy, df/dq),
+        each of shape (...), for C = (cx, cy) of shape (...). ``sin_q``, ``cos_q``: sin q and
+        cos q when the caller has them (revolute actuated joints; computed otherwise)."""
+        dx, dy = cx - self.base[0], cy - self.base[1]
+        if self.kind == ("RPR", 1):
+            return 0.5 * (dx**2 + dy**2 - q**2), dx, dy, -q
+        if self.kind == ("PRR", 0):
+            ux, uy = self.guide
+            rx, ry = dx - q * ux, dy - q * uy
+            return 0.5 * (rx**2 + ry**2 - self.link_length**2), rx, ry, -(rx * ux + ry * uy)
+        s = np.sin(q) if sin_q is None else sin_q
+        c = np.cos(q) if cos_q is None else cos_q
+        if self.kind == ("RPR", 0):
+            return dx * s - dy * c, s, -c, dx * c + dy * s
+        l1 = self.proximal_length
+        rx, ry = dx - l1 * c, dy - l1 * s
+        tangent = -(rx * (l1 * -s) + ry * (l1 * c))
+        return 0.5 * (rx**2 + ry**2 - self.distal_length**2), rx, ry, tangent
+
     def _distal_vector(self, d: np.ndarray, q: np.ndarray) -> np.ndarray:
         """C - B for the RRR leg, B being the elbow."""
         elbow = self.proximal_length * np.stack([np.cos(q), np.sin(q)], axis=-1)

@@ -25,29 +25,57 @@ Poses that cannot be analysed get a status instead of an exception (see
 Two backends give the same results behind the same function names, in the style of
 ``scipy.spatial.transform``: the compiled per-pose kernel (numba, all cores) and the vectorized
 numpy code. :func:`select_backend` is the one place that chooses: compiled when numba is
-installed and not disabled by ``PARERR_NO_NUMBA=1`` and the method is not ``exhaustive``,
-numpy otherwise. Each backend module has ``NAME``, ``local_max_errors(design, poses, method,
+installed and not disabled by ``PARERR_NO_NUMBA=1`` and the method is not ``exhaustive``, and
+the work pays for loading it (see :func:`select_backend`), numpy otherwise. The compiled
+backend (and numba, about half a second of imports and kernel loading) is imported only when it
+is chosen. Each backend module has ``NAME``, ``local_max_errors(design, poses, method,
 edge_points) -> PoseErrors`` (arguments validated) and ``pose_evaluator(design, method,
 edge_points)``, a function ``(x, y, phi) -> PoseErrors`` for one pose.
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import os
+import sys
 from types import ModuleType
 
 import numpy as np
 
-from . import _compiled_backend, _numpy_backend
+from . import _numpy_backend
 from .design import METHODS, RobotDesign
 from .results import PoseErrors
 
 #: Backend names accepted by :func:`select_backend` (None: the default choice).
 BACKENDS = ("numpy", "compiled")
 
+#: Methods the compiled kernel runs.
+COMPILED_METHODS = ("corners", "edges", "auto")
+
+#: Fewest direct-kinematics solves (poses x box points) for which the default choice loads the
+#: compiled backend when it is not loaded yet: loading numba and the cached kernel costs about
+#: 0.5 s, in which the numpy backend does a few hundred thousand corner solves.
+COMPILED_MIN_SOLVES = 200_000
+
+_COMPILED_MODULE = f"{__package__}._compiled_backend"
+
 
 def compiled_available() -> bool:
-    """True when the compiled kernel can be used (numba installed, not PARERR_NO_NUMBA)."""
-    return _compiled_backend.AVAILABLE
+    """True when the compiled kernel can be used (numba installed, not PARERR_NO_NUMBA).
+    Does not import numba."""
+    if _COMPILED_MODULE in sys.modules:
+        return sys.modules[_COMPILED_MODULE].AVAILABLE
+    if os.environ.get("PARERR_NO_NUMBA", "").strip() not in ("", "0"):
+        return False
+    return importlib.util.find_spec("numba") is not None
+
+
+def _solves(method: str, poses: int, edge_points: int | None) -> int:
+    """Direct-kinematics solves of ``poses`` poses at most (auto: as if edges were needed)."""
+    if method == "corners":
+        return 8 * poses
+    return (8 + 12 * max(0, (edge_points or 21) - 2)) * poses
 
 
 def resolve_method(
@@ -67,23 +95,45 @@ def resolve_method(
     return method, edge_points
 
 
-def select_backend(method: str, prefer: str | None = None) -> ModuleType:
-    """The backend that runs ``method``: the compiled one when available and the method is
-    not ``exhaustive``, else numpy. ``prefer="numpy"`` or ``"compiled"`` forces one.
+def select_backend(
+    method: str,
+    prefer: str | None = None,
+    *,
+    poses: int | None = None,
+    edge_points: int | None = None,
+) -> ModuleType:
+    """The backend that runs ``method``; ``prefer="numpy"`` or ``"compiled"`` forces one.
+
+    The default choice is the compiled backend when it is available and runs the method (not
+    ``exhaustive``), and either it is loaded already in this process, or the work is unknown
+    (``poses=None``: a long-running caller such as :class:`.SinglePoseEvaluator`), or the work
+    (``poses`` poses, ``edge_points`` per edge) has at least :data:`COMPILED_MIN_SOLVES`
+    solves. Otherwise numpy: a handful of poses is done before numba would be imported.
 
     Raises:
         ValueError: unknown ``prefer``, or ``"compiled"`` where it cannot run ``method``.
     """
-    compiled = compiled_available() and method in _compiled_backend.METHODS
+    compiled = compiled_available() and method in COMPILED_METHODS
     if prefer is None:
-        return _compiled_backend if compiled else _numpy_backend
+        if compiled and not (
+            poses is None
+            or _COMPILED_MODULE in sys.modules
+            or _solves(method, poses, edge_points) >= COMPILED_MIN_SOLVES
+        ):
+            compiled = False
+        return _compiled() if compiled else _numpy_backend
     if prefer not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (got {prefer!r})")
     if prefer == "compiled" and not compiled:
         if not compiled_available():
             raise ValueError("the compiled backend is unavailable (numba missing or disabled)")
         raise ValueError(f"the compiled backend cannot run method {method!r}")
-    return _compiled_backend if prefer == "compiled" else _numpy_backend
+    return _compiled() if prefer == "compiled" else _numpy_backend
+
+
+def _compiled() -> ModuleType:
+    """The compiled backend, imported on first use (numba with it)."""
+    return importlib.import_module(_COMPILED_MODULE)
 
 
 def local_max_errors(
@@ -101,8 +151,8 @@ def local_max_errors(
         poses: (N, 3) or (3,) nominal poses (x [m], y [m], phi [rad]).
         method: ``corners``, ``edges``, ``auto`` or ``exhaustive``; None = design default.
         edge_points: points per box edge including corners; None = design default.
-        backend: None (the default choice), ``"numpy"`` or ``"compiled"``: see
-            :func:`select_backend`.
+        backend: None (the default choice for this many poses), ``"numpy"`` or
+            ``"compiled"``: see :func:`select_backend`.
     Returns:
         :class:`PoseErrors` for the N poses (never raises for bad poses: see ``status``).
     """
@@ -110,4 +160,5 @@ def local_max_errors(
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ValueError(f"poses must have shape (N, 3) (got {poses.shape})")
-    return select_backend(method, backend).local_max_errors(design, poses, method, edge_points)
+    chosen = select_backend(method, backend, poses=len(poses), edge_points=edge_points)
+    return chosen.local_max_errors(design, poses, method, edge_points)

@@ -18,7 +18,9 @@ from . import demo, log_commands, node_commands, offline, study_command
 
 Command = Callable[[argparse.Namespace, argparse.ArgumentParser], int]
 
-#: Modules whose ``add_commands`` builds the sub-parsers, in ``--help`` order.
+#: Modules whose ``add_commands`` builds the sub-parsers, in ``--help`` order. They import
+#: only what building their parsers needs; numerical, plotting, ROS, MCAP and Dask modules are
+#: imported inside the commands.
 COMMAND_MODULES = (offline, study_command, node_commands, log_commands, demo)
 
 

@@ -9,7 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from parerr_ros.accuracy import MethodUsed, PoseErrors, RobotDesign, Status, local_max_errors
+from parerr_ros.accuracy import (
+    MethodUsed,
+    PoseErrors,
+    RobotDesign,
+    Status,
+    local_max_errors,
+    select_backend,
+)
 from parerr_ros.accuracy.workspace import grid_points, grid_shape
 
 #: Largest grid (nodes of the bounding box) a map may have: 50 million nodes already need
@@ -84,8 +91,9 @@ class ErrorMap:
         return summary
 
     def save(self, path: Path) -> None:
-        """Write the grids to a compressed ``.npz`` file."""
-        np.savez_compressed(
+        """Write the grids to an (uncompressed) ``.npz`` file: compressing a 0.5 mm map's
+        grids takes longer than computing them; read it with ``np.load`` as before."""
+        np.savez(
             path,
             robot=self.robot,
             phi=self.phi,
@@ -145,9 +153,13 @@ def compute_error_map(
     size = CHUNK_POSES if chunk_poses is None else int(chunk_poses)
     if size < 1:
         raise ValueError(f"chunk_poses must be at least 1 (got {chunk_poses})")
+    # One backend for the whole map, chosen on its whole work (not per chunk).
+    backend = select_backend(method_used, poses=len(poses), edge_points=edge_points_used).NAME
     for start in range(0, len(poses), size):
         chunk = slice(start, start + size)
-        result: PoseErrors = local_max_errors(design, poses[chunk], method_used, edge_points_used)
+        result: PoseErrors = local_max_errors(
+            design, poses[chunk], method_used, edge_points_used, backend=backend
+        )
         where = (rows[chunk], cols[chunk])
         position[where] = result.max_position_error
         orientation[where] = result.max_orientation_error
