@@ -82,7 +82,14 @@ class PolygonWorkspace:
             with np.errstate(divide="ignore", invalid="ignore"):
                 x_cross = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
             inside ^= crosses & (px < x_cross)
-            near_edge |= distance_to_segment(px, py, x1, y1, x2, y2) <= BOUNDARY_MARGIN
+            # Only points near the edge's line can be near the edge: the segment distance
+            # is computed for those (the same test, on far fewer points).
+            length = np.hypot(x2 - x1, y2 - y1)
+            line = np.abs((px - x1) * (y2 - y1) - (py - y1) * (x2 - x1))
+            candidates = np.nonzero(line <= 2.0 * BOUNDARY_MARGIN * max(length, 1e-300))
+            if candidates[0].size:
+                near = distance_to_segment(px[candidates], py[candidates], x1, y1, x2, y2)
+                near_edge[candidates] |= near <= BOUNDARY_MARGIN
         return inside & ~near_edge
 
     def describe(self) -> str:
