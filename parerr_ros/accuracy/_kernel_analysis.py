@@ -5,11 +5,13 @@ the stages below (numba inlines them into :func:`analyse_one`):
 
 1. :func:`nominal_stage`: valid input, inverse kinematics and joint limits;
 2. :func:`corner_stage`: Jacobians and singularity measures at the nominal pose and the 8 box
-   corners, Newton direct kinematics at the corners from the first-order prediction X0 + J dq;
+   corners, Newton direct kinematics at the corners from the first-order prediction X0 + J dq
+   (by continuation from X0, :func:`._kernel_legs.continuation`, where that fails);
 3. :func:`check_stage`: the singularity and convergence checks that end the analysis;
 4. :func:`wrench_stage` and :func:`direction_stage`: the section III conditions (``auto``);
 5. :func:`corner_maxima`, then for edges :func:`edge_stage`: the interior edge points, each
-   warm-started from the previous point of its edge as X_prev + J_prev (dq - dq_prev).
+   warm-started from the previous point of its edge as X_prev + J_prev (dq - dq_prev)
+   (then from X0 + J dq, then by continuation).
 
 The arithmetic is the one of the numpy backend (:mod:`._numpy_backend`, :mod:`.kinematics`,
 :mod:`.legs`), formula for formula (the leg stage, :mod:`._kernel_legs`), so both give the same
@@ -41,6 +43,7 @@ from ._kernel_legs import (
     P_T2THR,
     RPR0,
     RRR,
+    continuation,
     finite3,
     forward_jacobian,
     inverse_leg,
@@ -337,6 +340,9 @@ def corner_stage(prm, kinds, nominal, trig_q, fab, J0, joints, corners, wrench, 
         first_order = pose_distance(scale, px, py, pp, x0, y0, p0)
         deviation = pose_distance(scale, x, y, p, px, py, pp)
         ok = ok and deviation <= 0.5 * first_order + 1e-12
+        if not ok:  # large joint errors: follow the path from the nominal pose
+            x, y, p, ok, steps = continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B)
+            stats[0] += steps
         all_corners_ok = all_corners_ok and ok
         corner_pose[c, 0] = x
         corner_pose[c, 1] = y
@@ -567,6 +573,11 @@ def edge_stage(
                     break
                 # The warm start failed: retry from the numpy path's start, X0 + J dq.
                 sx, sy, sp = px, py, pp
+            if not accepted:  # as the numpy path: follow the path from the nominal pose
+                x, y, p, accepted, steps = continuation(
+                    prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B
+                )
+                stats[2] += steps
             if not accepted:
                 return best_pos, best_ori, True
             if edges_position:

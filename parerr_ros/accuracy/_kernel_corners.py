@@ -44,6 +44,7 @@ from ._kernel_legs import (
     P_T1SCALE,
     RPR0,
     RRR,
+    continuation,
     finite3,
     forward_jacobian,
     jit,
@@ -173,7 +174,7 @@ def corner_poses(prm, kinds, poses, fout, iout, stats):
     N_INT_OUT, uint8) as ``analyse_poses`` does for ``corners``. stats: int64 (4,), [0] and
     [1] incremented by the Newton steps and solves."""
     F, A, B, J0 = np.empty(3), np.empty(9), np.empty(3), np.empty(9)
-    q0, sq0, cq0 = np.empty(3), np.empty(3), np.empty(3)
+    q0, sq0, cq0, dq = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     fallback = (np.empty(3), np.empty(9), np.empty(3))
     Fs, As, Bs = np.empty((8, 3)), np.empty((8, 9)), np.empty((8, 3))
     start, pose = np.empty((8, 3)), np.empty((8, 3))
@@ -260,7 +261,18 @@ def corner_poses(prm, kinds, poses, fout, iout, stats):
             x, y, p = pose[c, 0], pose[c, 1], pose[c, 2]
             first_order = pose_distance(scale, px, py, pp, x0, y0, p0)
             deviation = pose_distance(scale, x, y, p, px, py, pp)
-            all_ok = all_ok and converged[c] and deviation <= 0.5 * first_order + 1e-12
+            ok = converged[c] and deviation <= 0.5 * first_order + 1e-12
+            if not ok:  # large joint errors: follow the path from the nominal pose
+                for k in range(3):
+                    dq[k] = unit[c, k] * prm[P_EPS + k]
+                nominal = (x0, y0, p0, sin_p, cos_p)
+                x, y, p, ok, count = continuation(prm, kinds, q0, sq0, cq0, dq, nominal, *fallback)
+                steps_total += count
+                for k in range(9):
+                    As[c, k] = fallback[1][k]
+                for k in range(3):
+                    Bs[c, k] = fallback[2][k]
+            all_ok = all_ok and ok
             t2, t1_0, t1_1, t1_2 = measures(As[c], Bs[c], inv_scale, inv_t1_0, inv_t1_1, inv_t1_2)
             if not math.isnan(t2):
                 any_t2 = True

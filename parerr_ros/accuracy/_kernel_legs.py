@@ -21,6 +21,8 @@ import os
 
 import numpy as np
 
+from .kinematics import CONTINUATION_FIRST_STEP, CONTINUATION_MIN_STEP
+
 DISABLED_BY_ENV = os.environ.get("PARERR_NO_NUMBA", "").strip() not in ("", "0")
 
 try:
@@ -70,7 +72,9 @@ P_RESTOL = 46  # residual tolerance of the convergence test
 P_T2THR = 47
 P_T1THR = 48
 P_DIRTHR = 49
-N_PARAMS = 50
+P_CONT_FIRST = 50  # continuation: first (largest) sub-step, fraction of the path
+P_CONT_MIN = 51  # continuation: smallest sub-step
+N_PARAMS = 52
 
 #: Newton stopping rule, as in kinematics.direct_kinematics_newton.
 NEWTON_TOLERANCE = 1e-15
@@ -107,6 +111,9 @@ def pack_design(design) -> tuple[np.ndarray, np.ndarray]:
     prm[P_T2THR] = design.analysis.type2_threshold
     prm[P_T1THR] = design.analysis.type1_threshold
     prm[P_DIRTHR] = design.analysis.direction_threshold
+    # Parameters, not compile-time constants: the cached kernel follows a change of them.
+    prm[P_CONT_FIRST] = CONTINUATION_FIRST_STEP
+    prm[P_CONT_MIN] = CONTINUATION_MIN_STEP
     return prm, kinds
 
 
@@ -296,6 +303,57 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
     tol = prm[P_RESTOL]
     converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol
     return x, y, p, converged, steps
+
+
+@jit
+def continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B):
+    """kinematics.direct_kinematics_continuation for one box point, step for step: the
+    fallback when Newton from X0 + J dq fails or leaves the nominal assembly mode.
+
+    q0, sin q0, cos q0 (3,) at the nominal pose; dq (3,): the joint errors; nominal: (x0, y0,
+    p0, sin p0, cos p0). Returns the pose, the convergence flag and the number of Newton
+    steps; F, A, B are left at the returned pose (failed: the last sub-step tried)."""
+    x0, y0, p0, sin_p0, cos_p0 = nominal
+    q, sq, cq = np.empty(3), np.empty(3), np.empty(3)
+    a_prev, b_prev = np.empty(9), np.empty(3)
+    scale = prm[P_SCALE]
+    first_step = prm[P_CONT_FIRST]
+    system(prm, kinds, x0, y0, sin_p0, cos_p0, q0, sq0, cq0, F, a_prev, b_prev)
+    mode = sign(det3(a_prev))
+    x, y, p = x0, y0, p0
+    t = 0.0
+    h = first_step
+    steps = 0
+    while True:
+        w0, w1, w2 = solve3(
+            a_prev, b_prev[0] * (h * dq[0]), b_prev[1] * (h * dq[1]), b_prev[2] * (h * dq[2])
+        )
+        px, py, pp = x - w0, y - w1, p - w2
+        for i in range(3):
+            q[i] = q0[i] + (t + h) * dq[i]
+            sq[i], cq[i] = sincos_near(q[i], q0[i], sq0[i], cq0[i])
+        nx, ny, n_p, ok, count = newton(
+            prm, kinds, q, sq, cq, px, py, pp, p0, sin_p0, cos_p0, F, A, B
+        )
+        steps += count
+        deviation = pose_distance(scale, nx, ny, n_p, px, py, pp)
+        first_order = pose_distance(scale, px, py, pp, x, y, p)
+        good = ok and deviation <= 0.5 * first_order + 1e-12 and sign(det3(A)) == mode
+        if good:
+            x, y, p = nx, ny, n_p
+            for k in range(9):
+                a_prev[k] = A[k]
+            for k in range(3):
+                b_prev[k] = B[k]
+            t = t + h
+            h = min(2.0 * h, first_step)
+        else:
+            h = 0.5 * h
+        h = min(h, 1.0 - t)
+        if t >= 1.0:
+            return x, y, p, True, steps  # F, A, B: at (x, y, p), the last sub-step's
+        if not good and h < prm[P_CONT_MIN]:
+            return nx, ny, n_p, False, steps
 
 
 @jit_inline

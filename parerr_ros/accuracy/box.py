@@ -80,7 +80,9 @@ def solve_box(
     """Direct kinematics at q0 + eps * u for every nominal pose and box point u.
 
     Newton starts from the first-order prediction X0 + J dq, which keeps it in the nominal
-    assembly mode and converges in two or three steps.
+    assembly mode and converges in two or three steps. Where it fails or lands too far from
+    that prediction (large joint errors), the point is solved again by continuation from the
+    nominal pose (:func:`.kinematics.direct_kinematics_continuation`).
 
     Args:
         nominal: (n, 3) poses; q0: (n, 3) joints; jacobian: (n, 3, 3) J at the nominal poses;
@@ -90,19 +92,56 @@ def solve_box(
     q = q0[:, None, :] + dq
     predicted = nominal[:, None, :] + np.einsum("nij,mj->nmi", jacobian, dq)
     solved, converged = kinematics.direct_kinematics_newton(design, q, predicted)
-    # A solution far from the first-order prediction left the nominal assembly mode.
-    first_order = _pose_distance(design, predicted, nominal[:, None, :])
-    deviation = _pose_distance(design, solved, predicted)
-    converged &= deviation <= 0.5 * first_order + 1e-12
+    solved, converged, _ = keep_nominal_mode(
+        design, nominal[:, None, :], q0[:, None, :], dq, predicted, solved, converged
+    )
     a_matrix = b_diagonal = None
     if with_jacobians:
         _, a_matrix, b_diagonal = kinematics.constraint_jacobians(design, solved, q)
     return BoxSolution(solved, converged, a_matrix, b_diagonal)
 
 
-def _pose_distance(design: RobotDesign, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    offset = a - b
-    return np.hypot(offset[..., 0], offset[..., 1]) + design.platform_scale * np.abs(offset[..., 2])
+def keep_nominal_mode(
+    design: RobotDesign,
+    nominal: np.ndarray,
+    q0: np.ndarray,
+    dq: np.ndarray,
+    predicted: np.ndarray,
+    solved: np.ndarray,
+    converged: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The assembly-mode test of solves from the first-order prediction, and its fallback.
+
+    A Newton solution farther from the prediction X0 + J dq than half the prediction's own
+    step left the nominal assembly mode (or is a large-error point that the first-order start
+    cannot judge). Those, and the solves that did not converge, are solved again by
+    continuation from the nominal pose (:func:`.kinematics.direct_kinematics_continuation`).
+    Converged solves that pass the test are returned unchanged.
+
+    Args:
+        nominal, q0, dq, predicted, solved: (..., 3), broadcast together (nominal pose, its
+        joints, joint errors, X0 + J dq, Newton's solution); converged: (...) Newton's flag.
+    Returns:
+        solved (..., 3), converged (...), and retried (...): the elements solved again (their
+        A and B changed).
+    """
+    shape = np.broadcast_shapes(
+        np.shape(nominal), np.shape(q0), np.shape(dq), np.shape(predicted), np.shape(solved)
+    )
+    solved = np.array(np.broadcast_to(solved, shape), dtype=float)
+    converged = np.array(np.broadcast_to(converged, shape[:-1]), dtype=bool)
+    first_order = kinematics.pose_distance(design, predicted, nominal)
+    deviation = kinematics.pose_distance(design, solved, predicted)
+    retried = ~(converged & (deviation <= 0.5 * first_order + 1e-12))
+    if retried.any():
+        # Large joint errors: the first-order start is too far. Follow the path from X0.
+        solved[retried], converged[retried] = kinematics.direct_kinematics_continuation(
+            design,
+            np.broadcast_to(q0, shape)[retried],
+            np.broadcast_to(dq, shape)[retried],
+            np.broadcast_to(nominal, shape)[retried],
+        )
+    return solved, converged, retried
 
 
 def pose_errors(solved: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -181,6 +181,92 @@ def _newton(design, q, start, tolerance, max_iterations):
     return poses.reshape(shape), converged.reshape(shape[:-1])
 
 
+#: Continuation fallback of the direct kinematics (:func:`direct_kinematics_continuation`):
+#: the first and largest sub-step, as a fraction of the path, and the smallest one (after
+#: halving) before it gives up. Both are powers of two, so the path fractions are exact. The
+#: compiled kernel uses the same values.
+CONTINUATION_FIRST_STEP = 1.0 / 8.0
+CONTINUATION_MIN_STEP = 1.0 / 1024.0
+
+
+def pose_distance(design: RobotDesign, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|(x, y)_a - (x, y)_b| + platform scale * |phi_a - phi_b| (unwrapped), (...) [m]."""
+    offset = a - b
+    return np.hypot(offset[..., 0], offset[..., 1]) + design.platform_scale * np.abs(offset[..., 2])
+
+
+def direct_kinematics_continuation(
+    design: RobotDesign, q0: np.ndarray, dq: np.ndarray, nominal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Direct kinematics at q0 + dq by continuation from the nominal pose (where q = q0).
+
+    The fallback of the first-order start X0 + J dq when Newton from it fails or leaves the
+    nominal assembly mode (large joint errors). The joints go from q0 to q0 + dq along the
+    straight path q0 + t dq in sub-steps h: Newton at t + h starts from the solution X at t
+    plus its first-order step -A^-1 B (h dq). A sub-step is accepted when Newton converges,
+    the solution stays within half the first-order step of that prediction, and det A keeps
+    its sign at the nominal pose: the path never crosses a Type 2 singularity and ends in the
+    nominal assembly mode. A rejected sub-step is halved and tried again; an accepted one
+    doubles the next (at most :data:`CONTINUATION_FIRST_STEP`, the first). Below
+    :data:`CONTINUATION_MIN_STEP` the element has failed.
+
+    Args:
+        q0: (..., 3) joints of the nominal poses; dq: (..., 3) joint errors;
+        nominal: (..., 3) the nominal poses (solutions at q0).
+    Returns:
+        poses: (..., 3), the end of the path (failed: the solution of the last sub-step
+        tried); converged: (...) bool.
+    """
+    shape = np.broadcast_shapes(np.shape(q0), np.shape(dq), np.shape(nominal))
+    q0 = np.broadcast_to(np.asarray(q0, dtype=float), shape).reshape(-1, 3)
+    dq = np.broadcast_to(np.asarray(dq, dtype=float), shape).reshape(-1, 3)
+    nominal = np.broadcast_to(np.asarray(nominal, dtype=float), shape).reshape(-1, 3)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        poses, converged = _continuation(design, q0, dq, nominal)
+    return poses.reshape(shape), converged.reshape(shape[:-1])
+
+
+def _continuation(design, q0, dq, nominal):
+    """The adaptive continuation of :func:`direct_kinematics_continuation` on (n, 3) arrays."""
+    count = len(nominal)
+    _, a_matrix, b_diagonal = constraint_jacobians(design, nominal, q0)
+    mode = np.sign(det3(a_matrix))
+    poses = np.array(nominal, dtype=float, copy=True)
+    done = np.zeros(count, dtype=bool)
+    t = np.zeros(count)
+    h = np.full(count, CONTINUATION_FIRST_STEP)
+    active = np.arange(count)  # elements still on their way; a, b, t, h are theirs
+    t, h = t[active], h[active]
+    while active.size:
+        previous = poses[active]
+        step = h[:, None] * dq[active]
+        predicted = previous - solve3(a_matrix, b_diagonal * step)
+        q = q0[active] + (t + h)[:, None] * dq[active]
+        solved, converged = direct_kinematics_newton(design, q, predicted)
+        _, a_new, b_new = constraint_jacobians(design, solved, q)
+        deviation = pose_distance(design, solved, predicted)
+        first_order = pose_distance(design, predicted, previous)
+        good = (
+            converged
+            & (deviation <= 0.5 * first_order + 1e-12)
+            & (np.sign(det3(a_new)) == mode[active])
+        )
+        poses[active[good]] = solved[good]
+        a_matrix = np.where(good[:, None, None], a_new, a_matrix)
+        b_diagonal = np.where(good[:, None], b_new, b_diagonal)
+        t = np.where(good, t + h, t)
+        h = np.where(good, np.minimum(2.0 * h, CONTINUATION_FIRST_STEP), 0.5 * h)
+        h = np.minimum(h, 1.0 - t)
+        finished = t >= 1.0
+        done[active[finished]] = True
+        given_up = ~good & (h < CONTINUATION_MIN_STEP)
+        poses[active[given_up]] = solved[given_up]
+        keep = ~(finished | given_up)
+        active, t, h = active[keep], t[keep], h[keep]
+        a_matrix, b_diagonal = a_matrix[keep], b_diagonal[keep]
+    return poses, done
+
+
 def rpr_closed_form_solutions(design: RobotDesign, q: np.ndarray) -> np.ndarray:
     """Both direct-kinematics solutions of a 3-RPR with actuated base revolute joints.
 
