@@ -54,8 +54,21 @@ def solve_corners(
         :class:`.box.BoxSolution` with poses (n, 8, 3), converged (n, 8), a_matrix (n, 8, 3, 3)
         and b_diagonal (n, 8, 3), as ``solve_box(..., box_corners(), with_jacobians=True)``.
     """
+    parts = []
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        return _solve(design, nominal, q0, jacobian)
+        for start in range(0, len(nominal), CHUNK_POSES):
+            rows = slice(start, start + CHUNK_POSES)
+            parts.append(_solve(design, nominal[rows], q0[rows], jacobian[rows]))
+    if len(parts) == 1:
+        return parts[0]
+    return BoxSolution(
+        *(np.concatenate([getattr(part, name) for part in parts]) for name in BOX_FIELDS)
+    )
+
+
+#: Poses solved at a time: their flat arrays (8 solves each) stay in the CPU's caches.
+CHUNK_POSES = 4096
+BOX_FIELDS = ("poses", "converged", "a_matrix", "b_diagonal")
 
 
 def _solve(design, nominal, q0, jacobian):
@@ -67,7 +80,7 @@ def _solve(design, nominal, q0, jacobian):
     scale = design.platform_scale
     revolute = any(leg.kind in (("RPR", 0), ("RRR", 0)) for leg in design.legs)
     trig = (np.sin(q), np.cos(q)) if revolute else None  # q is fixed during the solves
-    active = np.arange(len(x))
+    active = slice(None)  # all solves at first, then the indices of those still moving
     for _ in range(30):
         part = None if trig is None else (trig[0][active], trig[1][active])
         legs = _closure(design, x[active], y[active], p[active], q[active], part)
@@ -77,7 +90,7 @@ def _solve(design, nominal, q0, jacobian):
         y[active] -= s1
         p[active] -= s2
         moving = ~(np.maximum(np.abs(s0), np.abs(s1)) + scale * np.abs(s2) <= 1e-15)
-        active = active[moving]
+        active = np.flatnonzero(moving) if isinstance(active, slice) else active[moving]
         if not active.size:
             break
     legs = _closure(design, x, y, p, q, trig)
