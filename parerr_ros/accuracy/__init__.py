@@ -5,6 +5,8 @@ it can be used and tested without ROS 2.
 """
 
 from .design import (
+    MAX_DESIGN_FILE_BYTES,
+    MAX_EDGE_POINTS,
     METHODS,
     DesignError,
     RobotDesign,
@@ -22,6 +24,8 @@ from .results import MethodUsed, PoseErrors, PoseResult, Status
 from .single_pose import SinglePoseEvaluator
 
 __all__ = [
+    "MAX_DESIGN_FILE_BYTES",
+    "MAX_EDGE_POINTS",
     "METHODS",
     "DesignError",
     "MethodUsed",

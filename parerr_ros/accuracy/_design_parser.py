@@ -215,8 +215,11 @@ def parse_orientations(value: Any, check: Checker) -> tuple[float, ...]:
     return tuple(item for item in items if item is not None)
 
 
-def parse_analysis(value: Any, check: Checker, methods: tuple[str, ...]) -> dict[str, Any]:
-    """The analysis settings given (field name to value); ``methods``: the valid methods."""
+def parse_analysis(
+    value: Any, check: Checker, methods: tuple[str, ...], max_edge_points: int
+) -> dict[str, Any]:
+    """The analysis settings given (field name to value); ``methods``: the valid methods,
+    ``max_edge_points``: the most points per edge."""
     if not isinstance(value, Mapping):
         check.fail("analysis", "must be a mapping")
         return {}
@@ -229,8 +232,12 @@ def parse_analysis(value: Any, check: Checker, methods: tuple[str, ...]) -> dict
             else:
                 fields[key] = item
         elif key == "edge_points":
-            if isinstance(item, bool) or not isinstance(item, int) or item < 2:
-                check.fail(path, f"must be an integer >= 2 (got {item!r})")
+            if (
+                isinstance(item, bool)
+                or not isinstance(item, int)
+                or not 2 <= item <= max_edge_points
+            ):
+                check.fail(path, f"must be an integer >= 2 and <= {max_edge_points} (got {item!r})")
             else:
                 fields[key] = item
         elif key in ("direction_threshold", "type2_threshold", "type1_threshold"):

@@ -61,6 +61,13 @@ from .workspace import Workspace
 
 METHODS = ("corners", "edges", "auto", "exhaustive")
 
+#: Most points per box edge accepted (``analysis.edge_points``, :func:`.methods.resolve_method`,
+#: the node's ``edge_points`` parameter): 201 is 200 intervals, ten times the paper's 20.
+MAX_EDGE_POINTS = 201
+
+#: Largest design file :func:`load_design` reads [bytes]; larger files are refused unread.
+MAX_DESIGN_FILE_BYTES = 1_000_000
+
 
 class DesignError(ValueError):
     """A design that cannot be used; ``problems`` lists ``(field path, reason)`` pairs."""
@@ -160,7 +167,9 @@ def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
     eps = parse_eps(data.get("eps"), check)
     workspace = parse_workspace(data.get("workspace"), check)
     orientations = parse_orientations(data.get("orientations", [0.0]), check)
-    analysis = AnalysisSettings(**parse_analysis(data.get("analysis", {}), check, METHODS))
+    analysis = AnalysisSettings(
+        **parse_analysis(data.get("analysis", {}), check, METHODS, MAX_EDGE_POINTS)
+    )
 
     if check.problems:
         raise DesignError(check.problems, source)
@@ -202,7 +211,9 @@ def load_design(name_or_path: str | Path) -> RobotDesign:
     """Load a built-in design by name (e.g. ``paper-3prr``) or a YAML file by path.
 
     Raises:
-        DesignError: unknown name, unreadable file, bad YAML or invalid content.
+        DesignError: unknown name, unreadable file, a file larger than
+            :data:`MAX_DESIGN_FILE_BYTES` (refused before it is read), bad YAML or invalid
+            content.
     """
     import yaml  # Only this loader needs YAML; the numerics stay numpy-only.
 
@@ -214,8 +225,18 @@ def load_design(name_or_path: str | Path) -> RobotDesign:
         raise DesignError(
             [("robot", f"{text!r} is neither a built-in design ({names}) nor a file")], text
         )
+    too_large = DesignError(
+        [("<file>", f"larger than {MAX_DESIGN_FILE_BYTES} bytes, the bound on a design file")],
+        str(path),
+    )
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
+        if path.stat().st_size > MAX_DESIGN_FILE_BYTES:
+            raise too_large
+        with path.open("rb") as stream:  # bounded read: the file may grow meanwhile
+            raw = stream.read(MAX_DESIGN_FILE_BYTES + 1)
+        if len(raw) > MAX_DESIGN_FILE_BYTES:
+            raise too_large
+        data = yaml.safe_load(raw.decode("utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
         raise DesignError([("<file>", f"cannot read YAML: {error}")], str(path)) from error
     return design_from_mapping(data, source=str(path))

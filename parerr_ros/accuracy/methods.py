@@ -44,7 +44,7 @@ from types import ModuleType
 import numpy as np
 
 from . import _numpy_backend
-from .design import METHODS, RobotDesign
+from .design import MAX_EDGE_POINTS, METHODS, RobotDesign
 from .results import PoseErrors
 
 #: Backend names accepted by :func:`select_backend` (None: the default choice).
@@ -84,14 +84,21 @@ def resolve_method(
     """The method and points per edge to use (None = the design's defaults), validated.
 
     Raises:
-        ValueError: unknown method or edge_points < 2.
+        ValueError: unknown method, or edge_points not an integer in 2..MAX_EDGE_POINTS.
     """
     method = method or design.analysis.method
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)} (got {method!r})")
     edge_points = edge_points or design.analysis.edge_points
-    if edge_points < 2:
-        raise ValueError(f"edge_points must be >= 2 (got {edge_points})")
+    if (
+        isinstance(edge_points, bool)
+        or not isinstance(edge_points, int | np.integer)
+        or not 2 <= edge_points <= MAX_EDGE_POINTS
+    ):
+        raise ValueError(
+            f"edge_points must be an integer >= 2 and <= {MAX_EDGE_POINTS} (got {edge_points!r})"
+        )
+    edge_points = int(edge_points)
     return method, edge_points
 
 
