@@ -26,11 +26,8 @@ map >= 10x the fsolve baseline's corner throughput; single-pose latency <= 50 us
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import resource
-import subprocess
 import sys
 import tempfile
 import time
@@ -44,6 +41,16 @@ sys.path.insert(0, str(HERE.parent))  # the checkout's parerr_ros, installed or 
 
 import reference_kernel  # noqa: E402
 from baseline import fsolve_max_errors, numpy_max_errors  # noqa: E402
+from figures import (  # noqa: E402
+    agreement,
+    best_time,
+    failures,
+    relative_difference,
+    report,
+    spread,
+    timed,
+)
+from processes import bench_end_to_end, bench_memory, bench_startup, memory_child  # noqa: E402
 
 from parerr_ros.accuracy import (  # noqa: E402
     SinglePoseEvaluator,
@@ -54,7 +61,7 @@ from parerr_ros.accuracy import (  # noqa: E402
     select_backend,
 )
 from parerr_ros.accuracy.box import box_edge_points  # noqa: E402
-from parerr_ros.accuracy.workspace import grid_points, polygon_area  # noqa: E402
+from parerr_ros.accuracy.workspace import grid_points  # noqa: E402
 from parerr_ros.maps import compute_error_map  # noqa: E402
 
 ROBOTS = ("paper-3rpr", "paper-3prr")
@@ -65,60 +72,9 @@ EDGE_POINTS = 21
 
 KERNEL_RATIO_TARGET = 3.0  # compiled corners vs the frozen previous kernel
 FALLBACK_RATIO_TARGET = 1.0  # numpy fallback vs the plain numpy baseline
-END_TO_END_TARGET = 8.0  # parerr map vs the plain-numpy reference process
-POSE_WALL_TARGET = 0.7  # [s], parerr pose, one pose
 EDGE_RATIO_TARGET = 10.0
 LATENCY_TARGET_US = 50.0
-MEMORY_TARGET_MB = 1024.0
-MEMORY_POSES = 1_000_000
 RELATIVE_TOLERANCE = 1e-9
-
-failures: list[str] = []
-
-
-def report(kind: str, text: str, passed: bool | None = None) -> None:
-    """One figure per line; passed=None: informational."""
-    verdict = "" if passed is None else ("  PASS" if passed else "  MISS")
-    print(f"[{kind}] {text}{verdict}", flush=True)
-    if passed is False:
-        failures.append(f"{kind}: {text}")
-
-
-def best_time(function, repeats: int):
-    """Smallest wall time of ``repeats`` runs, and the last result."""
-    best, result = float("inf"), None
-    for _ in range(repeats):
-        started = time.perf_counter()
-        result = function()
-        best = min(best, time.perf_counter() - started)
-    return best, result
-
-
-def timed(function):
-    """(wall time [s], result) of one call."""
-    started = time.perf_counter()
-    result = function()
-    return time.perf_counter() - started, result
-
-
-def spread(values, spec: str = ",.0f", unit: str = "") -> str:
-    """min / median / max of values."""
-    values = np.asarray(values, dtype=float)
-    low, mid, high = values.min(), float(np.median(values)), values.max()
-    return f"{mid:{spec}}{unit} (min {low:{spec}}, max {high:{spec}})"
-
-
-def agreement(result, reference: np.ndarray, where) -> float:
-    """Largest relative difference of both maxima of ``result`` at ``where`` from
-    ``reference`` (n, 2)."""
-    return max(
-        relative_difference(result.max_position_error[where], reference[:, 0]),
-        relative_difference(result.max_orientation_error[where], reference[:, 1]),
-    )
-
-
-def relative_difference(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.max(np.abs(a - b) / np.abs(b)))
 
 
 def machine_line() -> str:
@@ -380,138 +336,6 @@ def bench_robot(name: str, quick: bool, runs: int, executor) -> None:
             f"{name}: Newton steps per solve: corners {steps[0] / steps[1]:.2f} (from X0 + J dq),"
             f" edge points {steps[2] / steps[3]:.2f} (warm start from the previous edge points)",
         )
-
-
-def process_seconds(command: list[str]) -> tuple[float, str]:
-    """Wall time of a child process [s] and its stdout."""
-    started = time.perf_counter()
-    output = subprocess.run(command, capture_output=True, text=True, check=True)
-    return time.perf_counter() - started, output.stdout
-
-
-def parerr_command() -> list[str]:
-    return [sys.executable, "-c", "import sys; from parerr_ros.cli import main; sys.exit(main())"]
-
-
-def bench_end_to_end(name: str, runs: int, scratch: Path) -> None:
-    """parerr map --method corners (0.5 mm) against the plain-numpy reference process, and
-    the phase breakdown of the same work."""
-    parerr, reference, phases = [], [], []
-    cli = [*parerr_command(), "map", "--robot", name, "--phi-deg", "0", "--method", "corners"]
-    e2e = [sys.executable, str(HERE / "e2e.py")]
-    for run in range(runs):
-        out = scratch / f"{name}-{run}"
-        seconds, _ = process_seconds([*cli, "--step", str(STEP), "--out", str(out), "--json"])
-        parerr.append(seconds)
-        seconds, _ = process_seconds(
-            [*e2e, "numpy", "--robot", name, "--step", str(STEP), "--out", str(out / "ref")]
-        )
-        reference.append(seconds)
-        seconds, text = process_seconds(
-            [*e2e, "phases", "--robot", name, "--step", str(STEP), "--out", str(out / "ph")]
-        )
-        child = json.loads(text.strip().splitlines()[-1])
-        child["phases"] = {"interpreter start": seconds - child["in_process"], **child["phases"]}
-        child["wall"] = seconds
-        phases.append(child)
-    ratios = np.array(reference) / np.array(parerr)
-    report(
-        "e2e",
-        f"{name}: parerr map --method corners --step {STEP * 1e3:g} mm "
-        f"({phases[0]['poses']:,} poses): {spread(parerr, '.2f', ' s')} wall; plain-numpy "
-        f"reference process {spread(reference, '.2f', ' s')}; ratio {spread(ratios, '.1f', 'x')}"
-        f" (target >= {END_TO_END_TARGET:g}x)",
-        float(np.median(ratios)) >= END_TO_END_TARGET,
-    )
-    keys = list(phases[0]["phases"])
-    parts = ", ".join(f"{key} {np.median([p['phases'][key] for p in phases]):.2f}" for key in keys)
-    report(
-        "e2e",
-        f"{name}: where the seconds go (median of {runs} instrumented runs, "
-        f"{np.median([p['wall'] for p in phases]):.2f} s wall) [s]: {parts}",
-    )
-
-
-def bench_startup(runs: int) -> None:
-    """parerr pose for one pose: wall time, and numba not imported."""
-    pose = ["pose", "--robot", "paper-3prr", "--x", "0.05", "--y", "0.02", "--phi-deg", "10"]
-    walls = [process_seconds([*parerr_command(), *pose])[0] for _ in range(runs)]
-    _, text = process_seconds(
-        [
-            sys.executable,
-            "-c",
-            "import sys; from parerr_ros.cli import main; main(sys.argv[1:]); "
-            "print('numba' in sys.modules, 'scipy.optimize' in sys.modules)",
-            *pose,
-        ]
-    )
-    numba_loaded, scipy_loaded = text.strip().splitlines()[-1].split()
-    median = float(np.median(walls))
-    report(
-        "startup",
-        f"parerr pose (one pose, paper-3prr): {spread(walls, '.2f', ' s')} wall over {runs} "
-        f"runs (target median <= {POSE_WALL_TARGET:g} s); numba imported: {numba_loaded}, "
-        f"scipy.optimize imported: {scipy_loaded}",
-        median <= POSE_WALL_TARGET and numba_loaded == "False",
-    )
-
-
-def peak_rss_mb() -> float:
-    """Peak resident set size of this process [MB]: VmHWM (starts afresh at exec, unlike
-    getrusage's ru_maxrss, which a child inherits from the parent it was forked from)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return float(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
-
-
-def memory_child() -> None:
-    """Map of >= MEMORY_POSES poses of the 3-PRR; prints JSON with the peak RSS."""
-    design = load_design("paper-3prr")
-    area = abs(polygon_area(design.workspace.vertices))
-    step = float(np.sqrt(area / MEMORY_POSES)) * 0.995
-    SinglePoseEvaluator(design)  # load the kernel before "after imports"
-    before = peak_rss_mb()
-    started = time.perf_counter()
-    error_map = compute_error_map(design, PHI, step)
-    seconds = time.perf_counter() - started
-    peak = peak_rss_mb()
-    print(
-        json.dumps(
-            {
-                "step": step,
-                "method": error_map.method,
-                "poses": int((error_map.status != 255).sum()),
-                "grid": list(error_map.status.shape),
-                "seconds": seconds,
-                "rss_before_mb": before,
-                "peak_rss_mb": peak,
-            }
-        )
-    )
-
-
-def bench_memory() -> None:
-    output = subprocess.run(
-        [sys.executable, str(Path(__file__).resolve()), "--memory-child"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    child = json.loads(output.stdout.strip().splitlines()[-1])
-    passed = child["poses"] >= MEMORY_POSES and child["peak_rss_mb"] < MEMORY_TARGET_MB
-    report(
-        "memory",
-        f"paper-3prr map ({child['method']}, step {child['step'] * 1e3:.3f} mm, grid "
-        f"{child['grid'][0]}x{child['grid'][1]}): {child['poses']:,} poses in "
-        f"{child['seconds']:.1f} s, peak RSS {child['peak_rss_mb']:.0f} MB "
-        f"(after imports and kernel load {child['rss_before_mb']:.0f} MB; "
-        f"target >= {MEMORY_POSES:,} poses under {MEMORY_TARGET_MB:.0f} MB)",
-        passed,
-    )
 
 
 def main() -> int:
