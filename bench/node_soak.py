@@ -36,7 +36,9 @@ import numpy as np
 BENCH = Path(__file__).resolve().parent
 
 
-def node_command(kind: str, log: Path | None, robot: str, method: str) -> list[str]:
+def node_command(
+    kind: str, log: Path | None, robot: str, method: str, depth: int | None = None
+) -> list[str]:
     """The command line of the node under test."""
     if kind == "minimal":
         return [sys.executable, str(BENCH / "minimal_node.py")]
@@ -52,6 +54,8 @@ def node_command(kind: str, log: Path | None, robot: str, method: str) -> list[s
     ]
     if log is not None:
         command += ["-p", f"mcap_path:={log}"]
+    if depth is not None:
+        command += ["-p", f"qos_depth:={depth}"]
     return command
 
 
@@ -181,14 +185,20 @@ class Client:
         return True
 
     def _stream(self, count: int, rate: float, sent_ns: np.ndarray) -> float:
+        """Publish the poses on schedule; returns the achieved rate [Hz].
+
+        Each pose is published as CDR bytes patched into one buffer (the stamp = the pose
+        index, the position and the quaternion), so that sending costs this process little
+        of the machine the node under test shares."""
+        from rclpy.serialization import serialize_message
+
         rng = np.random.default_rng(0)
         poses = rng.uniform(-0.1, 0.1, (count, 3))
-        message, publish = self.message, self.publisher.publish
-        stamp, position, orientation = (
-            message.header.stamp,
-            message.pose.position,
-            message.pose.orientation,
-        )
+        buffer = bytearray(serialize_message(self.message))
+        (frame_length,) = struct.unpack_from("<I", buffer, 12)
+        pose_offset = 4 + ((12 + frame_length + 7) & ~7)  # payload is aligned after the 4 bytes
+        stamp, pose = struct.Struct("<iI"), struct.Struct("<7d")
+        publish = self.publisher.publish
         period_ns = int(1e9 / rate)
         start = time.monotonic_ns()
         for index in range(count):
@@ -196,13 +206,14 @@ class Client:
             pause = due - time.monotonic_ns()
             if pause > 0:
                 time.sleep(pause / 1e9)
-            stamp.sec, micro = divmod(index, 1_000_000)
-            stamp.nanosec = micro * 1000
-            position.x, position.y = poses[index, 0], poses[index, 1]
-            half = poses[index, 2] / 2
-            orientation.z, orientation.w = math.sin(half), math.cos(half)
+            sec, micro = divmod(index, 1_000_000)
+            stamp.pack_into(buffer, 4, sec, micro * 1000)
+            x, y, phi = poses[index]
+            pose.pack_into(
+                buffer, pose_offset, x, y, 0.0, 0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2)
+            )
             sent_ns[index] = time.monotonic_ns()
-            publish(message)
+            publish(bytes(buffer))
         return count / ((time.monotonic_ns() - start) / 1e9)
 
     def close(self) -> None:
@@ -267,7 +278,9 @@ def capacity(args, client: Client, folder: Path) -> bool:
     for rate in rates:
         log = folder / f"capacity{rate:g}.mcap"
         figures = client.run(
-            node_command("parerr", log, args.robot, args.method), rate, args.seconds
+            node_command("parerr", log, args.robot, args.method, args.qos_depth),
+            rate,
+            args.seconds,
         )
         print(line(f"{rate:g} Hz", figures))
         log.unlink(missing_ok=True)
@@ -288,6 +301,7 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=5, help="soak: number of runs")
     parser.add_argument("--p99-ratio", type=float, default=2.0, help="soak: p99 target ratio")
     parser.add_argument("--capacity-target", type=float, default=3000.0, help="[Hz]")
+    parser.add_argument("--qos-depth", type=int, help="capacity: the node's qos_depth")
     parser.add_argument("--robot", default="paper-3prr")
     parser.add_argument("--method", default="auto")
     args = parser.parse_args()

@@ -16,13 +16,13 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 
-from ..accuracy import DesignError, RobotDesign, load_design, resolve_method
+from ..accuracy import MAX_EDGE_POINTS, DesignError, RobotDesign, load_design, resolve_method
 
 POSE_TYPE_NAMES = ("PoseStamped", "Pose2D")
 
 #: Bounds of the numeric parameters: (low, high), both included.
 BOUNDS = {
-    "edge_points": (2, 201),
+    "edge_points": (2, MAX_EDGE_POINTS),
     "map_resolution": (1e-5, 1.0),
     "qos_depth": (1, 100_000),
     "position_error_limit": (0.0, 1.0),
