@@ -39,7 +39,6 @@ def test_wrapped_angles_are_in_range_and_the_same_direction(angle):
         assert math.sin(wrapped) == pytest.approx(math.sin(angle), abs=1e-9)
 
 
-@pytest.mark.xfail(reason="wrap_angle(+-inf) raises ValueError (math.remainder); reported")
 @settings(max_examples=20, deadline=None)
 @given(angle=st.sampled_from([math.inf, -math.inf, math.nan]))
 def test_wrap_angle_of_a_non_finite_angle_is_nan(angle):

@@ -42,9 +42,12 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, 
 
 
 def wrap_angle(angle: float) -> float:
-    """Angle in (-pi, pi]; an angle already inside is returned unchanged (bit for bit)."""
+    """Angle in (-pi, pi]; an angle already inside is returned unchanged (bit for bit), a
+    non-finite one is NaN."""
     if -math.pi < angle <= math.pi:
         return angle
+    if not math.isfinite(angle):
+        return math.nan
     wrapped = math.remainder(angle, 2.0 * math.pi)
     return math.pi if wrapped == -math.pi else wrapped
 
