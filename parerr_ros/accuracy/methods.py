@@ -55,12 +55,10 @@ COMPILED_METHODS = ("corners", "edges", "auto")
 
 #: Fewest direct-kinematics solves (poses x box points) for which the default choice loads the
 #: compiled backend when it is not loaded yet: loading numba and the cached kernel costs about
-#: 0.5 s, in which the numpy backend does a few hundred thousand corner solves. The solves
-#: already sent to numpy in this process count too, so that many small calls (a study's
-#: designs, batches of poses) load it once their sum is that large.
+#: 0.5 s, in which the numpy backend does a few hundred thousand corner solves. The choice
+#: depends on the call alone (not on what ran before), so a call's numbers are reproducible;
+#: callers that make many small calls (studies) pass ``poses=None``.
 COMPILED_MIN_SOLVES = 200_000
-
-_numpy_solves = 0  # solves the default choice has sent to numpy so far in this process
 
 _COMPILED_MODULE = f"{__package__}._compiled_backend"
 
@@ -117,22 +115,22 @@ def select_backend(
 
     The default choice is the compiled backend when it is available and runs the method (not
     ``exhaustive``), and either it is loaded already in this process, or the work is unknown
-    (``poses=None``: a long-running caller such as :class:`.SinglePoseEvaluator`), or the work
-    (``poses`` poses, ``edge_points`` per edge), with what numpy did before in this process,
-    has at least :data:`COMPILED_MIN_SOLVES` solves. Otherwise numpy: a handful of poses is
-    done before numba would be imported.
+    (``poses=None``: a long-running caller such as :class:`.SinglePoseEvaluator`, or one that
+    makes many calls), or the work (``poses`` poses, ``edge_points`` per edge) has at least
+    :data:`COMPILED_MIN_SOLVES` solves. Otherwise numpy: a handful of poses is done before
+    numba would be imported.
 
     Raises:
         ValueError: unknown ``prefer``, or ``"compiled"`` where it cannot run ``method``.
     """
-    global _numpy_solves
     compiled = compiled_available() and method in COMPILED_METHODS
     if prefer is None:
-        if compiled and poses is not None and _COMPILED_MODULE not in sys.modules:
-            work = _solves(method, poses, edge_points)
-            if _numpy_solves + work < COMPILED_MIN_SOLVES:
-                _numpy_solves += work
-                compiled = False
+        if compiled and not (
+            poses is None
+            or _COMPILED_MODULE in sys.modules
+            or _solves(method, poses, edge_points) >= COMPILED_MIN_SOLVES
+        ):
+            compiled = False
         return _compiled() if compiled else _numpy_backend
     if prefer not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (got {prefer!r})")

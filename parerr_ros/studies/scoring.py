@@ -16,7 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from parerr_ros.accuracy import DesignError, Status, design_from_mapping, local_max_errors
+from parerr_ros.accuracy import (
+    DesignError,
+    Status,
+    design_from_mapping,
+    local_max_errors,
+    select_backend,
+)
 from parerr_ros.accuracy.workspace import grid_points
 
 NODE_STATUSES = tuple(status.name.lower() for status in Status)
@@ -94,7 +100,10 @@ def score_mapping(mapping: dict, settings: ScoringSettings) -> dict:
     """
     design = design_from_mapping(mapping)
     poses = required_poses(design, settings)
-    result = local_max_errors(design, poses, settings.method, settings.edge_points)
+    # Many designs per worker: the backend for a long-running caller (compiled when available),
+    # the same for every design, whatever its number of poses.
+    backend = select_backend(settings.method).NAME
+    result = local_max_errors(design, poses, settings.method, settings.edge_points, backend=backend)
     count = len(settings.orientations)
     per_orientation = len(poses) // max(count, 1)
     ok = result.status == Status.OK
