@@ -107,8 +107,8 @@ $(VENV)/.stamp-pkg: $(PKG_SOURCES) $(VENV)/.stamp-deps
 
 # Compile the numba kernel once into its on-disk cache (~20 s), so the node's first start and
 # the first test do not pay for it.
-$(VENV)/.stamp-kernel: parerr_ros/accuracy/_kernel_legs.py parerr_ros/accuracy/_kernel_analysis.py $(VENV)/.stamp-pkg
-	$(PY) -c 'from parerr_ros.accuracy import SinglePoseEvaluator, load_design; [SinglePoseEvaluator(load_design(n)) for n in ("paper-3rpr", "paper-3prr")]'
+$(VENV)/.stamp-kernel: parerr_ros/accuracy/_kernel_legs.py parerr_ros/accuracy/_kernel_analysis.py parerr_ros/accuracy/_kernel_corners.py $(VENV)/.stamp-pkg
+	$(PY) -c 'from parerr_ros.accuracy import SinglePoseEvaluator, load_design; [SinglePoseEvaluator(load_design(n), m) for n in ("paper-3rpr", "paper-3prr") for m in (None, "corners")]'
 	touch $@
 
 lint: setup
@@ -125,7 +125,8 @@ run: setup
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
 	    $(VENV)/bin/parerr demo --params config/parerr.yaml --log out/demo-$(ROS_DISTRO).mcap
 
-# Core throughput/latency/memory against the naive baseline, then the node's 1 kHz soak (60 s),
+# Core throughput/latency/memory against fair baselines (scalar fsolve, plain numpy, the previous
+# kernel), end-to-end parerr map/pose processes, then the node's 1 kHz soak (60 s),
 # then design studies on Dask (designs/s with 1 and 2 workers, overhead per task).
 bench: setup
 	$(PY) bench/run.py
