@@ -121,11 +121,7 @@ def format_summary(summary: dict) -> str:
             "    worst max position error "
             + (f"{units.micrometres(worst):.3f} µm" if worst is not None else "n/a")
             + ", worst max orientation error "
-            + (
-                f"{units.degrees(orientation):.3g} deg"
-                if orientation is not None
-                else "n/a"
-            )
+            + (f"{units.degrees(orientation):.3g} deg" if orientation is not None else "n/a")
             + f", nodes OK {objectives['fraction_ok']:.4f}, stroke "
             + (f"{stroke:.4g}" if stroke is not None else "n/a")
             + (f"  [{entry['reason']}]" if entry["reason"] else "")
