@@ -128,11 +128,16 @@ run: setup
 # Core throughput/latency/memory against fair baselines (scalar fsolve, plain numpy, the previous
 # kernel), end-to-end parerr map/pose processes, then the node's 1 kHz soak (60 s),
 # then design studies on Dask (designs/s with 1 and 2 workers, overhead per task).
+# Every target is attempted (make -k style), and bench fails if any missed its target.
+ROS_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID)
 bench: setup
-	$(PY) bench/run.py
-	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
-	    $(PY) bench/node_soak.py --rate 1000 --seconds 60
-	$(PY) bench/study_bench.py
+	status=0; \
+	$(PY) bench/run.py || status=1; \
+	$(ROS_ENV) $(PY) bench/node_soak.py soak --runs 5 --rate 1000 --seconds 60 || status=1; \
+	$(ROS_ENV) $(PY) bench/node_soak.py capacity --rates 1000,2000,3000,4000 --seconds 20 || status=1; \
+	$(ROS_ENV) $(PY) bench/service_gaps.py --runs 3 || status=1; \
+	$(PY) bench/study_bench.py || status=1; \
+	exit $$status
 
 clean:
 	rm -rf build out

@@ -13,15 +13,13 @@ the stages below (numba inlines them into :func:`analyse_one`):
    warm-started from the previous point of its edge as X_prev + J_prev (dq - dq_prev)
    (then from X0 + J dq, then by continuation).
 
-The arithmetic is the one of the numpy backend (:mod:`._numpy_backend`, :mod:`.kinematics`,
-:mod:`.legs`), formula for formula (the leg stage, :mod:`._kernel_legs`), so both give the same
-numbers to rounding. Results are written to flat per-pose columns (the ``F_*`` and ``I_*``
-offsets below), decoded by :func:`._compiled_backend.decode`. The status, method and reason
-codes are those of :mod:`.results`.
+The arithmetic is the numpy backend's (:mod:`._numpy_backend`, :mod:`.kinematics`, :mod:`.legs`)
+formula for formula (the leg stage, :mod:`._kernel_legs`): both agree to rounding. Results go to
+flat per-pose columns (``F_*``, ``I_*`` below), decoded by :func:`._compiled_backend.decode`;
+status, method and reason codes are those of :mod:`.results`.
 
 The kernel releases the GIL (``nogil``) so that :mod:`._compiled_backend` can run blocks of
-poses on several threads; it never uses numba's own threading layer, which must not be
-entered from two Python threads at once.
+poses on several threads (never numba's own threading layer, not re-entrant across threads).
 """
 
 from __future__ import annotations
@@ -78,8 +76,7 @@ def drop_stale_cache(module_file: str, *inlined: str) -> None:
 
 drop_stale_cache(__file__)
 
-# Methods.
-M_CORNERS, M_EDGES, M_AUTO = 0, 1, 2
+M_CORNERS, M_EDGES, M_AUTO = 0, 1, 2  # methods
 METHOD_CODES = {"corners": M_CORNERS, "edges": M_EDGES, "auto": M_AUTO}
 
 # Columns of the float output (per pose).
