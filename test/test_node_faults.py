@@ -15,12 +15,10 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile
 from rosbags.highlevel import AnyReader
-from test_node_process import Client, stamped, start_node, stop, write_params
+from test_node_process import NODE, Client, stamped, start_node, stop, write_params
 
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 from parerr_ros.cli import main as parerr_main
-
-NODE = Path(os.environ.get("VIRTUAL_ENV", ".venv")) / "bin" / "parerr_node"
 
 
 @pytest.fixture
