@@ -14,8 +14,8 @@ Modes:
 - ``capacity``: parerr_node with its log on, ``--seconds`` at each of ``--rates``; the capacity
   is the highest rate with no pose lost. Passes when it is at least ``--capacity-target``.
 
-    .venv/bin/python bench/node_soak.py soak [--runs 5] [--rate 1000] [--seconds 60]
-    .venv/bin/python bench/node_soak.py capacity [--rates 1000,2000,3000,4000] [--seconds 20]
+    .venv-jazzy/bin/python bench/node_soak.py soak [--runs 5] [--rate 1000] [--seconds 60]
+    .venv-jazzy/bin/python bench/node_soak.py capacity [--rates 1000,2000,3000,4000] [--seconds 20]
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ seconds broken down; ``parerr pose`` (one pose) <= 0.7 s wall, without importing
 map >= 10x the fsolve baseline's corner throughput; single-pose latency <= 50 us; a map of
 >= 1,000,000 poses under 1 GB.
 
-    .venv/bin/python bench/run.py [--quick] [--runs N]
+    .venv-jazzy/bin/python bench/run.py [--quick] [--runs N]
 """
 
 from __future__ import annotations

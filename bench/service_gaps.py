@@ -6,7 +6,7 @@ fine resolution. For each call it prints the largest gap between consecutive ``P
 answers while the call was in flight (an undisturbed stream has gaps of 10 ms), the call's own
 time, and passes when every gap is within ``--max-gap`` (default 50 ms).
 
-    .venv/bin/python bench/service_gaps.py [--runs 3] [--batch 20000] [--resolution 0.0005]
+    .venv-jazzy/bin/python bench/service_gaps.py [--runs 3] [--batch 20000] [--resolution 0.0005]
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ Also measured:
 
 Every figure is repeated --repeats times; min / median / max and the run count are printed.
 
-    .venv/bin/python bench/study_bench.py [--step 0.005] [--designs 64] [--repeats 3]
+    .venv-jazzy/bin/python bench/study_bench.py [--step 0.005] [--designs 64] [--repeats 3]
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ replaces the two prefixes with the include dir and site-packages of the
 interpreter running it (run it with the venv's python).
 
 Idempotent: once rewritten, the old prefixes no longer occur and nothing is
-written.  Usage: ``.venv/bin/python tools/fix_ros_wheel_cmake.py [PREFIX]``
+written.  Usage: ``.venv-jazzy/bin/python tools/fix_ros_wheel_cmake.py [PREFIX]``
 (PREFIX defaults to ``sys.prefix``, i.e. the venv).
 """
 

@@ -14,7 +14,7 @@ no setuptools command runs), so it is never duplicated.
 Idempotent: the package's previous share/<name> tree and index marker are
 removed first, so files deleted from the repo do not linger.
 
-Usage (from the repo root): ``.venv/bin/python tools/install_data_files.py [PREFIX]``
+Usage (from the repo root): ``.venv-jazzy/bin/python tools/install_data_files.py [PREFIX]``
 """
 
 from __future__ import annotations
