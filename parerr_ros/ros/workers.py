@@ -69,27 +69,24 @@ class ComputeWorker:
         self._start()
 
     def _start(self) -> None:
+        """A new executor and its process, spawned now (not by the first map).
+
+        Ctrl-C in a terminal reaches the whole process group; the node, not its worker, decides
+        how to stop. A spawned worker spends a second or more importing before any of our code
+        runs in it, so it must never see SIGINT: it is spawned with SIGINT ignored, inherits
+        that disposition through exec (a blocked mask would not do: multiprocessing clears it),
+        and Python then installs no KeyboardInterrupt handler in it. The node ignores SIGINT
+        only for the spawn itself (max_workers=1: later submits spawn nothing), so a Ctrl-C is
+        never lost while maps are submitted.
+        """
         self._executor = ProcessPoolExecutor(
             max_workers=1,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_exit_with_parent,
             initargs=(os.getpid(),),
         )
-        # The process is created by the first submit; start it now, so the first map does not
-        # pay for its imports.
-        self._submit_ignoring_sigint(int)
-
-    def _submit_ignoring_sigint(self, function: Callable, *args) -> Future:
-        """Submit, with SIGINT ignored while a new worker process may be spawned.
-
-        Ctrl-C in a terminal reaches the whole process group; the node, not its worker, decides
-        how to stop. A spawned worker spends a second or more importing before any of our code
-        runs in it, so it must never see SIGINT: it inherits the ignored disposition through
-        exec (a blocked mask would not do: multiprocessing clears it), and Python then installs
-        no KeyboardInterrupt handler in it.
-        """
         with _sigint_ignored():
-            return self._executor.submit(function, *args)
+            self._executor.submit(int)  # spawns the process
 
     def submit(self, function: Callable, *args) -> Future:
         """Run ``function(*args)`` in the worker; a dead worker is replaced first.
@@ -101,11 +98,11 @@ class ComputeWorker:
             if self._executor is None:
                 raise RuntimeError("the compute worker is closed")
             try:
-                return self._submit_ignoring_sigint(function, *args)
+                return self._executor.submit(function, *args)
             except BrokenProcessPool:
                 self._executor.shutdown(wait=False, cancel_futures=True)
                 self._start()
-                return self._submit_ignoring_sigint(function, *args)
+                return self._executor.submit(function, *args)
 
     def process_ids(self) -> list[int]:
         """PIDs of the live worker processes (for tests and diagnostics)."""
