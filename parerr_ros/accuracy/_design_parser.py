@@ -1,7 +1,7 @@
 """Reading a design mapping: field-by-field checks that collect every problem.
 
 Used by :func:`.design.design_from_mapping`; each ``parse_*`` function reads one part of the
-mapping, records problems (field path and reason) on a :class:`Checker` and returns what it
+mapping, records problems (field path and reason) on a :class:`FieldCheck` and returns what it
 could build. A new leg type adds its YAML fields and checks here.
 """
 
@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from .field_check import FieldCheck
 from .legs import SUPPORTED_LEG_KINDS, LegGeometry
 from .workspace import (
     DiskWorkspace,
@@ -23,39 +24,7 @@ from .workspace import (
 )
 
 
-class Checker:
-    """Collects problems while reading a nested mapping."""
-
-    def __init__(self) -> None:
-        self.problems: list[tuple[str, str]] = []
-
-    def fail(self, path: str, reason: str) -> None:
-        self.problems.append((path, reason))
-
-    def number(self, value: Any, path: str, *, positive: bool = False) -> float | None:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(path, f"must be a number (got {value!r})")
-            return None
-        value = float(value)
-        if not math.isfinite(value):
-            self.fail(path, f"must be finite (got {value!r})")
-            return None
-        if positive and value <= 0.0:
-            self.fail(path, f"must be positive (got {value!r})")
-            return None
-        return value
-
-    def vector(self, value: Any, path: str, length: int = 2) -> np.ndarray | None:
-        if not isinstance(value, list | tuple) or len(value) != length:
-            self.fail(path, f"must be a list of {length} numbers (got {value!r})")
-            return None
-        items = [self.number(v, f"{path}[{k}]") for k, v in enumerate(value)]
-        if any(item is None for item in items):
-            return None
-        return np.array(items, dtype=float)
-
-
-def parse_legs(value: Any, check: Checker) -> list[LegGeometry]:
+def parse_legs(value: Any, check: FieldCheck) -> list[LegGeometry]:
     if not isinstance(value, list) or len(value) != 3:
         count = len(value) if isinstance(value, list) else type(value).__name__
         check.fail("legs", f"must be a list of exactly 3 legs (got {count})")
@@ -77,7 +46,7 @@ _LEG_FIELDS = {
 _COMMON_LEG_FIELDS = {"type", "actuated", "base", "platform", "mode", "joint_limits"}
 
 
-def _parse_leg(item: Any, path: str, check: Checker) -> LegGeometry | None:
+def _parse_leg(item: Any, path: str, check: FieldCheck) -> LegGeometry | None:
     if not isinstance(item, Mapping):
         check.fail(path, "must be a mapping")
         return None
@@ -145,7 +114,7 @@ def _parse_leg(item: Any, path: str, check: Checker) -> LegGeometry | None:
     )
 
 
-def parse_eps(value: Any, check: Checker) -> np.ndarray:
+def parse_eps(value: Any, check: FieldCheck) -> np.ndarray:
     if isinstance(value, list | tuple):
         if len(value) != 3:
             check.fail("eps", f"must be one number or a list of 3 (got {len(value)} values)")
@@ -159,7 +128,7 @@ def parse_eps(value: Any, check: Checker) -> np.ndarray:
     return np.full(3, number or 0.0)
 
 
-def parse_workspace(value: Any, check: Checker) -> Workspace | None:
+def parse_workspace(value: Any, check: FieldCheck) -> Workspace | None:
     if not isinstance(value, Mapping):
         check.fail("workspace", "required mapping with a 'type' (disk, polygon or rectangle)")
         return None
@@ -207,7 +176,7 @@ def parse_workspace(value: Any, check: Checker) -> Workspace | None:
     return PolygonWorkspace(vertices=array)
 
 
-def parse_orientations(value: Any, check: Checker) -> tuple[float, ...]:
+def parse_orientations(value: Any, check: FieldCheck) -> tuple[float, ...]:
     if not isinstance(value, list) or not value:
         check.fail("orientations", "must be a non-empty list of angles [rad]")
         return (0.0,)
@@ -216,7 +185,7 @@ def parse_orientations(value: Any, check: Checker) -> tuple[float, ...]:
 
 
 def parse_analysis(
-    value: Any, check: Checker, methods: tuple[str, ...], max_edge_points: int
+    value: Any, check: FieldCheck, methods: tuple[str, ...], max_edge_points: int
 ) -> dict[str, Any]:
     """The analysis settings given (field name to value); ``methods``: the valid methods,
     ``max_edge_points``: the most points per edge."""

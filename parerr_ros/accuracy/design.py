@@ -49,13 +49,13 @@ from typing import Any
 import numpy as np
 
 from ._design_parser import (
-    Checker,
     parse_analysis,
     parse_eps,
     parse_legs,
     parse_orientations,
     parse_workspace,
 )
+from .field_check import FieldCheck
 from .legs import LegGeometry
 from .workspace import Workspace
 
@@ -145,7 +145,7 @@ def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
     Raises:
         DesignError: listing every problem found (field path and reason).
     """
-    check = Checker()
+    check = FieldCheck()
     if not isinstance(data, Mapping):
         raise DesignError([("<root>", f"must be a mapping (got {type(data).__name__})")], source)
 

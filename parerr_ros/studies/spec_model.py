@@ -9,6 +9,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..accuracy.field_check import FieldCheck as CoreFieldCheck
 from .scoring import count_names, metric_names
 
 STRATEGIES = ("grid", "sobol", "lhs", "optimize")
@@ -136,23 +137,8 @@ class StudySpec:
         return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-class FieldCheck:
-    """Collects (field path, reason) problems while reading a mapping."""
-
-    def __init__(self) -> None:
-        self.problems: list[tuple[str, str]] = []
-
-    def fail(self, path: str, reason: str) -> None:
-        self.problems.append((path, reason))
-
-    def number(self, value: Any, path: str, *, positive: bool = False) -> float | None:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(path, f"must be a number (got {value!r})")
-            return None
-        if not math.isfinite(value) or (positive and value <= 0):
-            self.fail(path, f"must be a {'positive' if positive else 'finite'} number ({value!r})")
-            return None
-        return float(value)
+class FieldCheck(CoreFieldCheck):
+    """The core's field checker, plus the integer and key checks a study spec needs."""
 
     def integer(self, value: Any, path: str, minimum: int) -> int | None:
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
