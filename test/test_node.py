@@ -274,7 +274,11 @@ def test_batch_service(harness, prr):
     assert response.success
     assert [r.status for r in response.results] == [Status.OK, Status.OK, Status.INVALID]
     expected = local_max_errors(prr, [[0.05, 0.01, 0.1]])
-    assert response.results[1].max_position_error == expected.max_position_error[0]
+    # The worker and this process may run different backends (numba loaded or not for
+    # three poses); they agree to ~1e-11 relative, not to the bit.
+    assert response.results[1].max_position_error == pytest.approx(
+        expected.max_position_error[0], rel=1e-12
+    )
     bad = harness.call(
         ComputePoseErrors, "/parerr/compute_pose_errors", ComputePoseErrors.Request(x=[0.0])
     )

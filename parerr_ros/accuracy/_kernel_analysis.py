@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _kernel_legs
+from . import _kernel_legs, kinematics
 from ._kernel_legs import (
     P_DIRTHR,
     P_EPS,
@@ -63,10 +63,11 @@ from .results import MethodUsed, Reason, Status
 def drop_stale_cache(module_file: str, *inlined: str) -> None:
     """numba's on-disk cache of a function watches only that function's own file: drop the
     cached kernels of the kernel module ``module_file`` when a file whose functions they
-    inline (``_kernel_legs.py``, and the files ``inlined``) is newer."""
+    inline (``_kernel_legs.py``, ``kinematics.py`` and the files ``inlined``) is newer."""
     here = Path(module_file)
+    sources = (_kernel_legs.__file__, kinematics.__file__, *inlined)
     try:
-        legs_changed = max(Path(f).stat().st_mtime for f in (_kernel_legs.__file__, *inlined))
+        legs_changed = max(Path(f).stat().st_mtime for f in sources)
         for index in (here.parent / "__pycache__").glob(f"{here.stem}.*.nbi"):
             if index.stat().st_mtime < legs_changed:
                 index.unlink(missing_ok=True)
@@ -75,6 +76,7 @@ def drop_stale_cache(module_file: str, *inlined: str) -> None:
 
 
 drop_stale_cache(__file__)
+drop_stale_cache(_kernel_legs.__file__)  # its own kernels inline kinematics.py's step bound
 
 M_CORNERS, M_EDGES, M_AUTO = 0, 1, 2  # methods
 METHOD_CODES = {"corners": M_CORNERS, "edges": M_EDGES, "auto": M_AUTO}

@@ -37,7 +37,6 @@ from ._kernel_analysis import (
 )
 from ._kernel_legs import (
     NEWTON_MAX_ITERATIONS,
-    NEWTON_TOLERANCE,
     P_EPS,
     P_RESTOL,
     P_SCALE,
@@ -54,6 +53,7 @@ from ._kernel_legs import (
     pose_distance,
     sign,
     sincos_near,
+    step_done,
     system,
 )
 
@@ -61,15 +61,20 @@ drop_stale_cache(__file__, _kernel_analysis.__file__)
 
 
 @jit_inline
-def solve3_inv(A, r0, r1, r2):
-    """A^-1 r by the adjugate, with one division (1 / det A) instead of three."""
+def solve3_norm(A, r0, r1, r2):
+    """:func:`._kernel_legs.solve3` (the numpy path's arithmetic, so that a one-step solve
+    ends on the same bits), also returning ||A^-1||_inf."""
     a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
-    m0, m3, m6 = e * k - f * h, f * g - d * k, d * h - e * g
-    inv = 1.0 / (a * m0 + b * m3 + c * m6)
-    x0 = (m0 * r0 + (c * h - b * k) * r1 + (b * f - c * e) * r2) * inv
-    x1 = (m3 * r0 + (a * k - c * g) * r1 + (c * d - a * f) * r2) * inv
-    x2 = (m6 * r0 + (b * g - a * h) * r1 + (a * e - b * d) * r2) * inv
-    return x0, x1, x2
+    m0, m1, m2 = e * k - f * h, c * h - b * k, b * f - c * e
+    m3, m4, m5 = f * g - d * k, a * k - c * g, c * d - a * f
+    m6, m7, m8 = d * h - e * g, b * g - a * h, a * e - b * d
+    det = a * m0 + b * m3 + c * m6
+    x0 = (m0 * r0 + m1 * r1 + m2 * r2) / det
+    x1 = (m3 * r0 + m4 * r1 + m5 * r2) / det
+    x2 = (m6 * r0 + m7 * r1 + m8 * r2) / det
+    rows = max(abs(m0) + abs(m1) + abs(m2), abs(m3) + abs(m4) + abs(m5))
+    rows = max(rows, abs(m6) + abs(m7) + abs(m8))
+    return x0, x1, x2, rows / abs(det)
 
 
 @jit_inline
@@ -100,14 +105,13 @@ def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback):
     Newton is bound by the latency of its chain, not by arithmetic).
 
     corner: (start (8, 3), pose (8, 3), q, sin q, cos q (8, 3) each, converged (8,),
-    steps (8,) int); F, A, B: (8, 3), (8, 9), (8, 3), left at each corner's last iterate.
-    Stopping rule of :func:`._kernel_legs.newton` (every step below 1e-15, at most 30
-    steps), without its last evaluation: F, A, B and the residual test are those of the
-    iterate the last step (<= 1e-15) was computed at. A corner that does not converge this
-    way is solved again from its start by :func:`._kernel_legs.newton` (and its fallbacks).
+    steps (8,) int); F, A, B: (8, 3), (8, 9), (8, 3), left at each corner's solution.
+    Stopping rule and tests of :func:`._kernel_legs.newton` (a step, or the bound on the
+    next one, below 1e-15; at most 30 steps; then F, A, B at the solution and the residual
+    test there). A corner that does not converge this way is solved again from its start by
+    :func:`._kernel_legs.newton` (and its fallbacks).
     fallback: scratch (F, A, B) of one solve. Returns the total number of steps."""
     start, pose, q, sq, cq, converged, steps = corner
-    scale = prm[P_SCALE]
     tol = prm[P_RESTOL]
     moving = 8
     for c in range(8):
@@ -124,18 +128,23 @@ def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback):
             Fc, Ac = F[c], A[c]
             sin_p, cos_p = sincos_near(p, p0, sin_p0, cos_p0)
             system(prm, kinds, x, y, sin_p, cos_p, q[c], sq[c], cq[c], Fc, Ac, B[c])
-            s0, s1, s2 = solve3_inv(Ac, Fc[0], Fc[1], Fc[2])
+            s0, s1, s2, inverse_norm = solve3_norm(Ac, Fc[0], Fc[1], Fc[2])
             x -= s0
             y -= s1
             p -= s2
             pose[c, 0], pose[c, 1], pose[c, 2] = x, y, p
             steps[c] += 1
-            small = max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE
+            small = step_done(prm, Ac, s0, s1, s2, inverse_norm)
             if small or not finite3(x, y, p):
                 converged[c] = small and finite3(x, y, p)
-                converged[c] = converged[c] and max(abs(Fc[0]), abs(Fc[1]), abs(Fc[2])) <= tol
                 steps[c] = -steps[c]  # done, stays negative
                 moving -= 1
+    for c in range(8):  # F, A, B at the solution; the residual test there
+        if converged[c]:
+            x, y, p = pose[c, 0], pose[c, 1], pose[c, 2]
+            sin_p, cos_p = sincos_near(p, p0, sin_p0, cos_p0)
+            system(prm, kinds, x, y, sin_p, cos_p, q[c], sq[c], cq[c], F[c], A[c], B[c])
+            converged[c] = max(abs(F[c, 0]), abs(F[c, 1]), abs(F[c, 2])) <= tol
     total = 0
     fF, fA, fB = fallback
     for c in range(8):

@@ -3,7 +3,8 @@
 The leg models of :mod:`.legs` and the kinematics of :mod:`.kinematics` for one pose, formula
 for formula: inverse kinematics of a leg, the closure equations F(X, q) with A = dF/dX and
 diag B = dF/dq, 3x3 solves, the forward Jacobian and Newton's method with the numpy path's
-stopping rule (every step below 1e-15, at most 30 steps) and convergence tests. The analysis
+stopping rule (a step, or the bound on the next one, below 1e-15; at most 30 steps) and
+convergence tests. The analysis
 stages that use them are in :mod:`._kernel_analysis`.
 
 numba is optional: :data:`AVAILABLE` is False when it is not installed or when the environment
@@ -21,7 +22,12 @@ import os
 
 import numpy as np
 
-from .kinematics import CONTINUATION_FIRST_STEP, CONTINUATION_MIN_STEP
+from .kinematics import (
+    CONTINUATION_FIRST_STEP,
+    CONTINUATION_MIN_STEP,
+    closure_curvature,
+    newton_next_step_bound,
+)
 
 DISABLED_BY_ENV = os.environ.get("PARERR_NO_NUMBA", "").strip() not in ("", "0")
 
@@ -74,9 +80,11 @@ P_T1THR = 48
 P_DIRTHR = 49
 P_CONT_FIRST = 50  # continuation: first (largest) sub-step, fraction of the path
 P_CONT_MIN = 51  # continuation: smallest sub-step
-N_PARAMS = 52
+P_LEVER = 52  # largest |c_i|, the rotation's lever in the Newton step bound
+P_CURVATURE = 53  # 1 if a leg's closure equation is quadratic, 0 if all are linear
+N_PARAMS = 54
 
-#: Newton stopping rule, as in kinematics.direct_kinematics_newton.
+#: Newton stopping rule, as in kinematics.direct_kinematics_newton (kinematics.newton_converged).
 NEWTON_TOLERANCE = 1e-15
 NEWTON_MAX_ITERATIONS = 30
 
@@ -114,6 +122,8 @@ def pack_design(design) -> tuple[np.ndarray, np.ndarray]:
     # Parameters, not compile-time constants: the cached kernel follows a change of them.
     prm[P_CONT_FIRST] = CONTINUATION_FIRST_STEP
     prm[P_CONT_MIN] = CONTINUATION_MIN_STEP
+    prm[P_LEVER] = design.platform_lever
+    prm[P_CURVATURE] = closure_curvature(design)
     return prm, kinds
 
 
@@ -238,6 +248,39 @@ def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B):
         B[i] = fq
 
 
+#: kinematics.newton_next_step_bound, compiled (one source for both backends).
+next_step_bound = jit_inline(newton_next_step_bound)
+
+
+@jit_inline
+def step_done(prm, A, s0, s1, s2, inverse_norm):
+    """kinematics.newton_converged for one step s computed at A."""
+    scale = prm[P_SCALE]
+    wrench_norm = max(abs(A[0]) + abs(A[1]), abs(A[3]) + abs(A[4]), abs(A[6]) + abs(A[7]))
+    next_step, contraction = next_step_bound(
+        abs(s0) + abs(s1),
+        abs(s2),
+        wrench_norm,
+        inverse_norm,
+        prm[P_LEVER],
+        prm[P_CURVATURE],
+        scale,
+    )
+    if contraction <= 0.5 and next_step <= NEWTON_TOLERANCE:
+        return True
+    return max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE
+
+
+@jit_inline
+def inverse_norm3(A, det):
+    """||A^-1||_inf from A (row-major 9) and det A."""
+    a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
+    row0 = abs(e * k - f * h) + abs(c * h - b * k) + abs(b * f - c * e)
+    row1 = abs(f * g - d * k) + abs(a * k - c * g) + abs(c * d - a * f)
+    row2 = abs(d * h - e * g) + abs(b * g - a * h) + abs(a * e - b * d)
+    return max(row0, row1, row2) / abs(det)
+
+
 @jit_inline
 def det3(A):
     return (
@@ -284,7 +327,6 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
     """Newton from (x, y, p); returns the pose, the convergence flag and the number of steps.
     F, A, B are left at the returned pose. p0 is the nominal angle (sine and cosine given)
     near which p stays."""
-    scale = prm[P_SCALE]
     steps = 0
     done = False
     while True:  # one system call site: the kernel inlines this function twice
@@ -297,9 +339,10 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
         y -= s1
         p -= s2
         steps += 1
-        # Stop when the step is below the tolerance; a non-finite pose stays non-finite
-        # (not converged, as in the numpy loop).
-        done = max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE or not finite3(x, y, p)
+        # Stop when the step or the bound on the next one is below the tolerance; a
+        # non-finite pose stays non-finite (not converged, as in the numpy loop).
+        done = step_done(prm, A, s0, s1, s2, inverse_norm3(A, det3(A)))
+        done = done or not finite3(x, y, p)
     tol = prm[P_RESTOL]
     converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol
     return x, y, p, converged, steps

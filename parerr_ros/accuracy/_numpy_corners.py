@@ -1,13 +1,14 @@
 """The numpy backend's direct kinematics at the 8 box corners, component-wise.
 
 Same algorithm and tests as :func:`.box.solve_box` with :func:`.kinematics.direct_kinematics_newton`
-(Newton from X0 + J dq, each solve until its step is below 1e-15, at most 30 steps; the
-residual test at the solution; the assembly-mode test against the first-order prediction), but
-the pose, F, A and B are kept as separate flat arrays (one per component) and the 3x3 systems
-are solved by Cramer's rule on those, so that no (..., 3, 3) arrays are stacked per step. The
-leg models are those of :mod:`.legs` (:meth:`.legs.LegGeometry.closure_terms`). The poses
-where a corner fails either test are solved again, all 8 corners, by :func:`.box.solve_box`
-(the general solver with its fallbacks), so they get exactly its answers.
+(Newton from X0 + J dq, each solve until its step, or the bound on the next one, is below
+1e-15, at most 30 steps; the residual test at the solution; the assembly-mode test against
+the first-order prediction), but the pose, F, A and B are kept as separate flat arrays (one
+per component) and the 3x3 systems are solved by Cramer's rule on those, so that no
+(..., 3, 3) arrays are stacked per step. The leg models are those of :mod:`.legs`
+(:meth:`.legs.LegGeometry.closure_terms`). The poses where a corner fails either test are
+solved again, all 8 corners, by :func:`.box.solve_box` (the general solver with its
+fallbacks), so they get exactly its answers.
 """
 
 from __future__ import annotations
@@ -16,6 +17,10 @@ import numpy as np
 
 from .box import BoxSolution, box_corners, solve_box
 from .design import RobotDesign
+from .kinematics import closure_curvature, newton_next_step_bound
+
+#: The stopping rule of :func:`.kinematics.direct_kinematics_newton`.
+NEWTON_TOLERANCE = 1e-15
 
 
 def _closure(design: RobotDesign, x, y, phi, q, trig):
@@ -33,14 +38,21 @@ def _closure(design: RobotDesign, x, y, phi, q, trig):
 
 
 def _cramer(rows, r0, r1, r2):
-    """Solve A s = r for flat 3x3 systems given by rows ((a, b, c), (d, e, f), (g, h, k))."""
+    """Solve A s = r for flat 3x3 systems given by rows ((a, b, c), (d, e, f), (g, h, k));
+    returns s0, s1, s2 and ||A^-1||_inf."""
     (a, b, c), (d, e, f), (g, h, k) = rows
-    m0, m3, m6 = e * k - f * h, f * g - d * k, d * h - e * g
+    adjugate = (
+        (e * k - f * h, c * h - b * k, b * f - c * e),
+        (f * g - d * k, a * k - c * g, c * d - a * f),
+        (d * h - e * g, b * g - a * h, a * e - b * d),
+    )
+    (m0, m1, m2), (m3, m4, m5), (m6, m7, m8) = adjugate
     det = a * m0 + b * m3 + c * m6
-    s0 = (m0 * r0 + (c * h - b * k) * r1 + (b * f - c * e) * r2) / det
-    s1 = (m3 * r0 + (a * k - c * g) * r1 + (c * d - a * f) * r2) / det
-    s2 = (m6 * r0 + (b * g - a * h) * r1 + (a * e - b * d) * r2) / det
-    return s0, s1, s2
+    s0 = (m0 * r0 + m1 * r1 + m2 * r2) / det
+    s1 = (m3 * r0 + m4 * r1 + m5 * r2) / det
+    s2 = (m6 * r0 + m7 * r1 + m8 * r2) / det
+    row_sums = [np.abs(row[0]) + np.abs(row[1]) + np.abs(row[2]) for row in adjugate]
+    return s0, s1, s2, np.maximum(np.maximum(row_sums[0], row_sums[1]), row_sums[2]) / np.abs(det)
 
 
 def solve_corners(
@@ -77,7 +89,8 @@ def _solve(design, nominal, q0, jacobian):
     q = (q0[:, None, :] + dq).reshape(-1, 3)
     predicted = (nominal[:, None, :] + np.einsum("nij,mj->nmi", jacobian, dq)).reshape(-1, 3)
     x, y, p = predicted[:, 0].copy(), predicted[:, 1].copy(), predicted[:, 2].copy()
-    scale = design.platform_scale
+    scale, lever = design.platform_scale, design.platform_lever
+    curvature = closure_curvature(design)
     revolute = any(leg.kind in (("RPR", 0), ("RRR", 0)) for leg in design.legs)
     trig = (np.sin(q), np.cos(q)) if revolute else None  # q is fixed during the solves
     active = slice(None)  # all solves at first, then the indices of those still moving
@@ -85,12 +98,20 @@ def _solve(design, nominal, q0, jacobian):
         part = None if trig is None else (trig[0][active], trig[1][active])
         legs = _closure(design, x[active], y[active], p[active], q[active], part)
         rows = [leg[1:4] for leg in legs]
-        s0, s1, s2 = _cramer(rows, legs[0][0], legs[1][0], legs[2][0])
+        s0, s1, s2, inverse_norm = _cramer(rows, legs[0][0], legs[1][0], legs[2][0])
         x[active] -= s0
         y[active] -= s1
         p[active] -= s2
-        moving = ~(np.maximum(np.abs(s0), np.abs(s1)) + scale * np.abs(s2) <= 1e-15)
-        active = np.flatnonzero(moving) if isinstance(active, slice) else active[moving]
+        step_phi = np.abs(s2)
+        wrench_norm = np.abs(rows[0][0]) + np.abs(rows[0][1])
+        for row in rows[1:]:
+            wrench_norm = np.maximum(wrench_norm, np.abs(row[0]) + np.abs(row[1]))
+        next_step, contraction = newton_next_step_bound(
+            np.abs(s0) + np.abs(s1), step_phi, wrench_norm, inverse_norm, lever, curvature, scale
+        )
+        done = np.maximum(np.abs(s0), np.abs(s1)) + scale * step_phi <= NEWTON_TOLERANCE
+        done |= (contraction <= 0.5) & (next_step <= NEWTON_TOLERANCE)
+        active = np.flatnonzero(~done) if isinstance(active, slice) else active[~done]
         if not active.size:
             break
     legs = _closure(design, x, y, p, q, trig)

@@ -116,6 +116,12 @@ class RobotDesign:
         return float(np.sqrt(np.mean(np.sum(self.platform_points**2, axis=1)))) or 1.0
 
     @property
+    def platform_lever(self) -> float:
+        """Largest distance of an attachment point from the platform centre [m] (the lever of
+        the rotation in the Newton step bound, :func:`.kinematics.newton_next_step_bound`)."""
+        return float(np.sqrt(np.sum(self.platform_points**2, axis=1)).max())
+
+    @property
     def base_scale(self) -> float:
         """RMS distance of the base joints from their centroid [m]; the Type 1 length scale."""
         bases = np.stack([leg.base for leg in self.legs])

@@ -127,6 +127,69 @@ def forward_jacobian(a_matrix: np.ndarray, b_diagonal: np.ndarray) -> np.ndarray
 # -------------------------------------------------------------- direct kinematics
 
 
+def newton_next_step_bound(step_xy, step_phi, wrench_norm, inverse_norm, lever, curvature, scale):
+    """What one Newton step s from X leaves, for the closure equations of every leg model.
+
+    Each F_i is, in the attachment point's offset d = (x, y) + R(phi) c_i - base, either
+    linear (RPR with actuated revolute) or 1/2 |d - const|^2 - const (every other model), so
+    its Taylor remainder after the step is at most 1/2 |s_phi|^2 |c_i| |g_i| (the rotation's
+    second-order term against the wrench direction g_i) + 1/2 |Delta d|^2 for the quadratic
+    models, with |Delta d| <= |s_x| + |s_y| + |c_i| |s_phi|. F at the new pose is exactly that
+    remainder (A s = F), so the next step is at most ||A1^-1|| times it, and ||A1^-1|| <= 2
+    ||A0^-1|| while the change of A over the step keeps ``contraction`` = ||A0^-1|| ||A1 -
+    A0||_inf <= 1/2 (row i of A is (g_i, g_i x R(phi) c_i); g_i changes by Delta d for the
+    quadratic models and not at all for the linear one).
+
+    Works on floats (the compiled kernel) and on arrays alike. Arguments (each scalar or
+    (...)): step_xy = |s_x| + |s_y| [m]; step_phi = |s_phi| [rad]; wrench_norm = max_i
+    (|A_i0| + |A_i1|); inverse_norm = ||A^-1||_inf at X; lever = max_i |c_i| [m];
+    curvature: 1.0 if a leg's equation is quadratic, 0.0 if all are linear
+    (:func:`closure_curvature`); scale: the platform scale of the step measure
+    max(|s_x|, |s_y|) + scale |s_phi|.
+
+    Returns:
+        (next_step, contraction): a bound on the scaled size of the next Newton step, which
+        holds when the contraction factor is <= 1/2.
+    """
+    reach = step_xy + lever * step_phi
+    turn = lever * step_phi * wrench_norm
+    residual = 0.5 * (step_phi * turn + curvature * reach * reach)  # bound on |F| after s
+    contraction = inverse_norm * (turn + curvature * reach * (2.0 + reach + lever))
+    next_step = 2.0 * (1.0 + scale) * inverse_norm * residual
+    return next_step, contraction
+
+
+def closure_curvature(design: RobotDesign) -> float:
+    """1.0 if a leg's closure equation is quadratic in the attachment point, 0.0 if every
+    leg is an RPR with actuated revolute (linear), for :func:`newton_next_step_bound`."""
+    return 0.0 if all(leg.kind == ("RPR", 0) for leg in design.legs) else 1.0
+
+
+def inverse_norm3(a_matrix: np.ndarray) -> np.ndarray:
+    """||A^-1||_inf (largest absolute row sum) of (..., 3, 3) matrices, (...)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.abs(adjugate3(a_matrix)).sum(axis=-1).max(axis=-1) / np.abs(det3(a_matrix))
+
+
+def newton_converged(design, step, a_matrix, tolerance):
+    """Where the Newton step (..., 3), computed at A (..., 3, 3), ends the iteration: the step
+    is below ``tolerance``, or :func:`newton_next_step_bound` shows that the next one would
+    be (the new pose then is within ``tolerance`` of the one the rule "iterate until a step
+    is below tolerance" returns, one system evaluation earlier). (...) bool."""
+    scale = design.platform_scale
+    size = np.abs(step[..., :2]).max(axis=-1) + scale * np.abs(step[..., 2])
+    next_step, contraction = newton_next_step_bound(
+        np.abs(step[..., 0]) + np.abs(step[..., 1]),
+        np.abs(step[..., 2]),
+        np.abs(a_matrix[..., :, :2]).sum(axis=-1).max(axis=-1),
+        inverse_norm3(a_matrix),
+        design.platform_lever,
+        closure_curvature(design),
+        scale,
+    )
+    return (size <= tolerance) | ((contraction <= 0.5) & (next_step <= tolerance))
+
+
 def direct_kinematics_newton(
     design: RobotDesign,
     q: np.ndarray,
@@ -139,7 +202,8 @@ def direct_kinematics_newton(
 
     Args:
         q: (..., 3) active joints; start: (..., 3) initial poses (e.g. nominal + J dq).
-        tolerance: stop when every Newton step is below this [m and rad].
+        tolerance: stop when a Newton step, or the bound on the step after it
+            (:func:`newton_converged`), is below this [m and rad, scaled].
     Returns:
         poses: (..., 3); converged: (...) bool (step and residual small, finite).
     """
@@ -169,8 +233,7 @@ def _newton(design, q, start, tolerance, max_iterations):
             poses = current
         else:
             poses[active] = current
-        size = np.abs(step[..., :2]).max(axis=-1) + scale * np.abs(step[..., 2])
-        moving = ~(size <= tolerance)
+        moving = ~newton_converged(design, step, a_matrix, tolerance)
         active = np.flatnonzero(moving) if active is None else active[moving]
         if not active.size:
             break
