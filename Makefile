@@ -16,7 +16,7 @@
 #   .stamp-deps    pinned pip install (requirements/<distro>.txt) + CMake path fix of the wheels
 #   .stamp-msgs    build + install of the interface package msg_defs/ (parerr_msgs)
 #   .stamp-pkg     editable install of parerr_ros (+ its data files)
-#   .stamp-kernel  numba kernel compiled into its cache
+#   .stamp-kernel  corner kernel built ahead of time + numba JIT kernels compiled into the cache
 
 DISTROS := jazzy kilted
 # A sourced ROS 2 install exports ROS_DISTRO too; only the distributions above have pins.
@@ -105,10 +105,13 @@ $(VENV)/.stamp-pkg: $(PKG_SOURCES) $(VENV)/.stamp-deps
 	test -x $(VENV)/bin/parerr && test -x $(VENV)/bin/parerr_node
 	touch $@
 
-# Compile the numba kernel once into its on-disk cache (~20 s), so the node's first start and
-# the first test do not pay for it.
-$(VENV)/.stamp-kernel: parerr_ros/accuracy/_kernel_legs.py parerr_ros/accuracy/_kernel_analysis.py parerr_ros/accuracy/_kernel_corners.py $(VENV)/.stamp-pkg
-	$(PY) -c 'from parerr_ros.accuracy import SinglePoseEvaluator, load_design; [SinglePoseEvaluator(load_design(n), m) for n in ("paper-3rpr", "paper-3prr") for m in (None, "corners")]'
+# The compiled kernel (~1 min): the corner kernel built ahead of time into an extension
+# module (a corners-only process then does not import numba), and the JIT kernels compiled
+# into numba's on-disk cache, so that the node's first start and the first test do not pay.
+KERNEL_SOURCES := $(addprefix parerr_ros/accuracy/,_kernel_layout.py _kernel_legs.py \
+                    _kernel_analysis.py _kernel_corners.py _kernel_ahead.py kinematics.py results.py)
+$(VENV)/.stamp-kernel: $(KERNEL_SOURCES) tools/build_kernel.py $(VENV)/.stamp-pkg
+	$(PY) tools/build_kernel.py
 	touch $@
 
 lint: setup

@@ -32,7 +32,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "parerr = parerr_ros.cli:main",
+            "parerr = parerr_ros.cli:run",
             "parerr_node = parerr_ros.ros.node:main",
         ],
     },

@@ -9,7 +9,8 @@
 :func:`baseline.numpy_max_errors` at every node, save the grids with ``np.savez``.
 ``phases``: the calls of ``parerr map`` (``cli/offline.py``) in order; prints one JSON line of
 seconds: imports, design, kernel load (first kernel call on one pose), mask, compute, save.
-The interpreter's own start is the process's wall time minus their sum (measured outside).
+The interpreter's own start and exit are the process's wall time minus their sum (measured
+outside).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import time
 STARTED = time.perf_counter()
 
 import argparse  # noqa: E402
+import gc  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -95,7 +97,9 @@ def main() -> int:
     run = run_numpy if args.mode == "numpy" else run_phases
     result = run(args.robot, args.step, args.out)
     result["in_process"] = time.perf_counter() - STARTED
-    print(json.dumps(result))
+    print(json.dumps(result), flush=True)
+    if args.mode == "phases":
+        gc.freeze()  # as the parerr console script does before it exits (cli.main.run)
     return 0
 
 

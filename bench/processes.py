@@ -30,7 +30,8 @@ def process_seconds(command: list[str]) -> tuple[float, str]:
 
 
 def parerr_command() -> list[str]:
-    return [sys.executable, "-c", "import sys; from parerr_ros.cli import main; sys.exit(main())"]
+    """The ``parerr`` console script, as this interpreter runs it (installed or not)."""
+    return [sys.executable, "-c", "from parerr_ros.cli import run; run()"]
 
 
 def bench_end_to_end(name: str, runs: int, scratch: Path) -> None:
@@ -51,7 +52,8 @@ def bench_end_to_end(name: str, runs: int, scratch: Path) -> None:
             [*e2e, "phases", "--robot", name, "--step", str(STEP), "--out", str(out / "ph")]
         )
         child = json.loads(text.strip().splitlines()[-1])
-        child["phases"] = {"interpreter start": seconds - child["in_process"], **child["phases"]}
+        start_and_exit = seconds - child["in_process"]
+        child["phases"] = {"interpreter start and exit": start_and_exit, **child["phases"]}
         child["wall"] = seconds
         phases.append(child)
     ratios = np.array(reference) / np.array(parerr)

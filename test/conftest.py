@@ -5,6 +5,7 @@ import random
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from parerr_ros.accuracy import load_design
 
@@ -15,6 +16,12 @@ DATA = Path(__file__).parent / "data"
 # the node processes the tests start inherit it.
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+
+# Property tests draw the same examples on every run (a new random draw could fail a CI run
+# that the change did not cause); HYPOTHESIS_PROFILE=explore draws new ones, to look for bugs.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture(scope="session")

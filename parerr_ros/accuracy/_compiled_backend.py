@@ -1,23 +1,30 @@
 """The compiled backend (numba kernel): packing, threads, and the one decoder of its output.
 
-The kernel (:mod:`._kernel_analysis` on :mod:`._kernel_legs`) analyses a block of poses; this
-module feeds it blocks on a thread pool (the kernel releases the GIL), and :func:`decode`
+The kernel (:mod:`._kernel_analysis` on :mod:`._kernel_legs`; :mod:`._kernel_corners` for
+``corners``) analyses a block of poses; this module feeds it blocks on a thread pool (the
+kernel releases the GIL), and :func:`decode`
 turns its flat output columns into :class:`.results.PoseErrors`, with the same statuses, texts
 and method descriptions as the numpy backend. Same function names as :mod:`._numpy_backend`;
 chosen by :func:`.methods.select_backend` (``corners``, ``edges`` and ``auto`` only).
 ``PARERR_THREADS=n`` limits the threads.
+
+numba is imported with the JIT kernels, on first use: ``corners`` runs the same kernel
+compiled ahead of time (:mod:`._kernel_ahead`) when ``make setup`` built it, without numba.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib.util
 import os
 import threading
+import types
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from ._kernel_analysis import (
+from . import _kernel_ahead
+from ._kernel_layout import (
     F_DIRVAR,
     F_MAXORI,
     F_MAXPOS,
@@ -36,11 +43,8 @@ from ._kernel_analysis import (
     METHOD_CODES,
     N_FLOAT_OUT,
     N_INT_OUT,
-    analyse_poses,
+    pack_design,
 )
-from ._kernel_corners import corner_poses
-from ._kernel_legs import AVAILABLE as AVAILABLE  # numba present and not disabled
-from ._kernel_legs import pack_design
 from .box import box_edge_interiors
 from .design import RobotDesign
 from .results import PoseErrors, detail_text
@@ -49,6 +53,44 @@ NAME = "compiled"
 
 #: Methods the kernel runs.
 METHODS = tuple(METHOD_CODES)
+
+#: numba installed and not disabled by ``PARERR_NO_NUMBA`` (checked without importing it).
+AVAILABLE = (
+    os.environ.get("PARERR_NO_NUMBA", "").strip() in ("", "0")
+    and importlib.util.find_spec("numba") is not None
+)
+
+_jit_kernels: types.SimpleNamespace | None = None
+
+
+def _jit() -> types.SimpleNamespace:
+    """The JIT kernels (``analyse_poses``, ``corner_poses``), imported with numba on first use."""
+    global _jit_kernels
+    if _jit_kernels is None:
+        from . import _kernel_analysis, _kernel_corners, _kernel_legs
+
+        if not _kernel_legs.AVAILABLE:
+            raise ImportError("numba is installed but failed to import: the compiled backend")
+        _jit_kernels = types.SimpleNamespace(
+            analyse_poses=_kernel_analysis.analyse_poses, corner_poses=_kernel_corners.corner_poses
+        )
+    return _jit_kernels
+
+
+def _corner_kernel():
+    """The ``corners`` kernel: the one compiled ahead of time when it was built from these
+    sources (no numba import), else the JIT one. Both are the same compiled code."""
+    return _kernel_ahead.corner_poses() or _jit().corner_poses
+
+
+def prepare(method: str, poses: int | None) -> None:
+    """Load the kernel ``method`` needs now (numba and the JIT kernels unless the corner
+    kernel compiled ahead of time does), so that the first call does not pay for it.
+    ``poses``: the caller's whole work, if known (unused: every size runs the same kernel)."""
+    if method == "corners":
+        _corner_kernel()
+    else:
+        _jit()
 
 
 #: Poses per task when a call is split over threads (small enough to balance the load of
@@ -120,9 +162,9 @@ def _kernel(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats
     """One kernel call on a block: the corners-only kernel for ``corners``, else the full
     analysis."""
     if method_code == METHOD_CODES["corners"]:
-        corner_poses(prm, kinds, poses, fout, iout, stats)
+        _corner_kernel()(prm, kinds, poses, fout, iout, stats)
     else:
-        analyse_poses(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
+        _jit().analyse_poses(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
 
 
 def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):

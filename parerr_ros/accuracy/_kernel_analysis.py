@@ -29,7 +29,30 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _kernel_legs, kinematics
+from . import _kernel_layout, _kernel_legs, kinematics
+from ._kernel_layout import (  # noqa: F401 - the kernel modules import them from here
+    F_DIRVAR,
+    F_MAXORI,
+    F_MAXPOS,
+    F_MINT2,
+    F_ORIDQ,
+    F_POSDQ,
+    F_Q0,
+    F_REASON_VALUE,
+    I_MEET,
+    I_ORIMETHOD,
+    I_PARALLEL,
+    I_POSMETHOD,
+    I_REASON,
+    I_REASON_LEG,
+    I_STATUS,
+    M_AUTO,
+    M_CORNERS,
+    M_EDGES,
+    METHOD_CODES,
+    N_FLOAT_OUT,
+    N_INT_OUT,
+)
 from ._kernel_legs import (
     P_DIRTHR,
     P_EPS,
@@ -63,9 +86,10 @@ from .results import MethodUsed, Reason, Status
 def drop_stale_cache(module_file: str, *inlined: str) -> None:
     """numba's on-disk cache of a function watches only that function's own file: drop the
     cached kernels of the kernel module ``module_file`` when a file whose functions they
-    inline (``_kernel_legs.py``, ``kinematics.py`` and the files ``inlined``) is newer."""
+    inline (``_kernel_legs.py``, ``_kernel_layout.py``, ``kinematics.py`` and the files
+    ``inlined``) is newer."""
     here = Path(module_file)
-    sources = (_kernel_legs.__file__, kinematics.__file__, *inlined)
+    sources = (_kernel_legs.__file__, _kernel_layout.__file__, kinematics.__file__, *inlined)
     try:
         legs_changed = max(Path(f).stat().st_mtime for f in sources)
         for index in (here.parent / "__pycache__").glob(f"{here.stem}.*.nbi"):
@@ -77,30 +101,6 @@ def drop_stale_cache(module_file: str, *inlined: str) -> None:
 
 drop_stale_cache(__file__)
 drop_stale_cache(_kernel_legs.__file__)  # its own kernels inline kinematics.py's step bound
-
-M_CORNERS, M_EDGES, M_AUTO = 0, 1, 2  # methods
-METHOD_CODES = {"corners": M_CORNERS, "edges": M_EDGES, "auto": M_AUTO}
-
-# Columns of the float output (per pose).
-F_Q0 = 0  # 3 nominal joints
-F_MAXPOS = 3
-F_MAXORI = 4
-F_POSDQ = 5  # 3
-F_ORIDQ = 8  # 3
-F_DIRVAR = 11  # 3
-F_MINT2 = 14
-F_REASON_VALUE = 15  # min Type 2 or Type 1 measure for the singular detail text
-N_FLOAT_OUT = 16
-
-# Columns of the integer output (uint8).
-I_STATUS = 0
-I_POSMETHOD = 1
-I_ORIMETHOD = 2
-I_PARALLEL = 3  # 3
-I_MEET = 6  # 3
-I_REASON = 9
-I_REASON_LEG = 10
-N_INT_OUT = 11
 
 # Codes of results.Status, results.MethodUsed and results.Reason (numba compile-time constants).
 S_UNREACHABLE = int(Status.UNREACHABLE)

@@ -37,12 +37,16 @@ from ._kernel_analysis import (
 )
 from ._kernel_legs import (
     NEWTON_MAX_ITERATIONS,
+    P_BASE,
     P_EPS,
+    P_MODE,
+    P_PLAT,
     P_RESTOL,
     P_SCALE,
     P_T1SCALE,
     RPR0,
     RRR,
+    STEP_BOUNDED,
     continuation,
     finite3,
     forward_jacobian,
@@ -62,19 +66,31 @@ drop_stale_cache(__file__, _kernel_analysis.__file__)
 
 @jit_inline
 def solve3_norm(A, r0, r1, r2):
-    """:func:`._kernel_legs.solve3` (the numpy path's arithmetic, so that a one-step solve
-    ends on the same bits), also returning ||A^-1||_inf."""
+    """A^-1 r by the adjugate, with one division (1 / det A) instead of three; also returns
+    ||A^-1||_inf."""
     a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
     m0, m1, m2 = e * k - f * h, c * h - b * k, b * f - c * e
     m3, m4, m5 = f * g - d * k, a * k - c * g, c * d - a * f
     m6, m7, m8 = d * h - e * g, b * g - a * h, a * e - b * d
-    det = a * m0 + b * m3 + c * m6
-    x0 = (m0 * r0 + m1 * r1 + m2 * r2) / det
-    x1 = (m3 * r0 + m4 * r1 + m5 * r2) / det
-    x2 = (m6 * r0 + m7 * r1 + m8 * r2) / det
+    inv = 1.0 / (a * m0 + b * m3 + c * m6)
+    x0 = (m0 * r0 + m1 * r1 + m2 * r2) * inv
+    x1 = (m3 * r0 + m4 * r1 + m5 * r2) * inv
+    x2 = (m6 * r0 + m7 * r1 + m8 * r2) * inv
     rows = max(abs(m0) + abs(m1) + abs(m2), abs(m3) + abs(m4) + abs(m5))
     rows = max(rows, abs(m6) + abs(m7) + abs(m8))
-    return x0, x1, x2, rows / abs(det)
+    return x0, x1, x2, rows * abs(inv)
+
+
+@jit_inline
+def leg_direction(prm, i, x0, y0, sin_p, cos_p):
+    """(sin q0, cos q0) of an RPR leg with actuated revolute from its geometry: q0 is the
+    direction of the line from the base joint to the attachment point (reversed in working
+    mode -1), so no libm sine and cosine of q0 are needed."""
+    px, py = prm[P_PLAT + 2 * i], prm[P_PLAT + 2 * i + 1]
+    dx = x0 + (cos_p * px - sin_p * py) - prm[P_BASE + 2 * i]
+    dy = y0 + (sin_p * px + cos_p * py) - prm[P_BASE + 2 * i + 1]
+    inverse = prm[P_MODE + i] / math.sqrt(dx * dx + dy * dy)
+    return dy * inverse, dx * inverse
 
 
 @jit_inline
@@ -105,13 +121,15 @@ def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback):
     Newton is bound by the latency of its chain, not by arithmetic).
 
     corner: (start (8, 3), pose (8, 3), q, sin q, cos q (8, 3) each, converged (8,),
-    steps (8,) int); F, A, B: (8, 3), (8, 9), (8, 3), left at each corner's solution.
-    Stopping rule and tests of :func:`._kernel_legs.newton` (a step, or the bound on the
-    next one, below 1e-15; at most 30 steps; then F, A, B at the solution and the residual
-    test there). A corner that does not converge this way is solved again from its start by
+    bounded (8,), steps (8,) int); F, A, B: (8, 3), (8, 9), (8, 3), left at each corner's
+    solution. Stopping rule and tests of :func:`._kernel_legs.newton` (a step, or the bound
+    on the next one, below 1e-15; at most 30 steps; then F, A, B at the solution and the
+    residual test there), without its last evaluation after a step below 1e-15: F, A and B
+    are then those of the iterate that step was computed at (within 1e-15 of the solution).
+    A corner that does not converge this way is solved again from its start by
     :func:`._kernel_legs.newton` (and its fallbacks).
     fallback: scratch (F, A, B) of one solve. Returns the total number of steps."""
-    start, pose, q, sq, cq, converged, steps = corner
+    start, pose, q, sq, cq, converged, bounded, steps = corner
     tol = prm[P_RESTOL]
     moving = 8
     for c in range(8):
@@ -134,17 +152,20 @@ def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback):
             p -= s2
             pose[c, 0], pose[c, 1], pose[c, 2] = x, y, p
             steps[c] += 1
-            small = step_done(prm, Ac, s0, s1, s2, inverse_norm)
-            if small or not finite3(x, y, p):
-                converged[c] = small and finite3(x, y, p)
+            how = step_done(prm, Ac, s0, s1, s2, inverse_norm)
+            if how != 0 or not finite3(x, y, p):
+                converged[c] = how != 0 and finite3(x, y, p)
+                bounded[c] = how == STEP_BOUNDED
                 steps[c] = -steps[c]  # done, stays negative
                 moving -= 1
-    for c in range(8):  # F, A, B at the solution; the residual test there
-        if converged[c]:
+    for c in range(8):
+        if converged[c] and bounded[c]:  # F, A, B at the solution
             x, y, p = pose[c, 0], pose[c, 1], pose[c, 2]
             sin_p, cos_p = sincos_near(p, p0, sin_p0, cos_p0)
             system(prm, kinds, x, y, sin_p, cos_p, q[c], sq[c], cq[c], F[c], A[c], B[c])
-            converged[c] = max(abs(F[c, 0]), abs(F[c, 1]), abs(F[c, 2])) <= tol
+        # The residual test: at the solution, or (the last step below the tolerance) where
+        # that step was computed, as in the numpy loop.
+        converged[c] = converged[c] and max(abs(F[c, 0]), abs(F[c, 1]), abs(F[c, 2])) <= tol
     total = 0
     fF, fA, fB = fallback
     for c in range(8):
@@ -189,8 +210,9 @@ def corner_poses(prm, kinds, poses, fout, iout, stats):
     start, pose = np.empty((8, 3)), np.empty((8, 3))
     q, sq, cq = np.empty((8, 3)), np.zeros((8, 3)), np.zeros((8, 3))
     converged = np.empty(8, dtype=np.bool_)
+    bounded = np.empty(8, dtype=np.bool_)
     steps = np.empty(8, dtype=np.int64)
-    corner = (start, pose, q, sq, cq, converged, steps)
+    corner = (start, pose, q, sq, cq, converged, bounded, steps)
     trig = np.empty((2, 3, 2))  # sin, cos of q0 -+ eps per joint
     unit = np.empty((8, 3))
     for c in range(8):
@@ -225,8 +247,11 @@ def corner_poses(prm, kinds, poses, fout, iout, stats):
             continue
         solves_total += 8
         for i in range(3):
-            sq0[i] = math.sin(q0[i]) if trig_q else 0.0
-            cq0[i] = math.cos(q0[i]) if trig_q else 0.0
+            if kinds[i] == RPR0:
+                sq0[i], cq0[i] = leg_direction(prm, i, x0, y0, sin_p, cos_p)
+            else:
+                sq0[i] = math.sin(q0[i]) if trig_q else 0.0
+                cq0[i] = math.cos(q0[i]) if trig_q else 0.0
         system(prm, kinds, x0, y0, sin_p, cos_p, q0, sq0, cq0, F, A, B)
         forward_jacobian(A, B, J0)
         t2n, t1n_0, t1n_1, t1n_2 = measures(A, B, inv_scale, inv_t1_0, inv_t1_1, inv_t1_2)

@@ -22,12 +22,39 @@ import os
 
 import numpy as np
 
-from .kinematics import (
-    CONTINUATION_FIRST_STEP,
-    CONTINUATION_MIN_STEP,
-    closure_curvature,
-    newton_next_step_bound,
+from ._kernel_layout import (  # noqa: F401 - the kernel modules import them from here
+    KIND_CODES,
+    N_PARAMS,
+    NEWTON_MAX_ITERATIONS,
+    NEWTON_TOLERANCE,
+    P_BASE,
+    P_CENTRE,
+    P_CONT_FIRST,
+    P_CONT_MIN,
+    P_CURVATURE,
+    P_DIRTHR,
+    P_EPS,
+    P_GUIDE,
+    P_HIGH,
+    P_L1,
+    P_L2,
+    P_LEVER,
+    P_LINK,
+    P_LOW,
+    P_MODE,
+    P_PLAT,
+    P_RESTOL,
+    P_SCALE,
+    P_T1SCALE,
+    P_T1THR,
+    P_T2THR,
+    PRR,
+    RPR0,
+    RPR1,
+    RRR,
+    pack_design,
 )
+from .kinematics import newton_next_step_bound
 
 DISABLED_BY_ENV = os.environ.get("PARERR_NO_NUMBA", "").strip() not in ("", "0")
 
@@ -53,78 +80,6 @@ else:  # pragma: no cover
         return function
 
     jit_inline = jit
-
-
-# ------------------------------------------------------------------ packed parameters
-# Leg kinds.
-RPR0, RPR1, PRR, RRR = 0, 1, 2, 3
-KIND_CODES = {("RPR", 0): RPR0, ("RPR", 1): RPR1, ("PRR", 0): PRR, ("RRR", 0): RRR}
-
-# Offsets into the float parameter vector (per-leg blocks of 3 or 3 x 2 values).
-P_BASE = 0  # A_i (x, y)
-P_PLAT = 6  # c_i (x, y)
-P_GUIDE = 12  # u_i (x, y), PRR
-P_LINK = 18  # L_i, PRR
-P_L1 = 21  # l1_i, RRR
-P_L2 = 24  # l2_i, RRR
-P_MODE = 27  # working mode, +-1
-P_LOW = 30  # joint limits
-P_HIGH = 33
-P_CENTRE = 36  # centre of the angle-wrapping window
-P_EPS = 39  # joint-error bounds
-P_T1SCALE = 42  # Type 1 length scales
-P_SCALE = 45  # platform scale
-P_RESTOL = 46  # residual tolerance of the convergence test
-P_T2THR = 47
-P_T1THR = 48
-P_DIRTHR = 49
-P_CONT_FIRST = 50  # continuation: first (largest) sub-step, fraction of the path
-P_CONT_MIN = 51  # continuation: smallest sub-step
-P_LEVER = 52  # largest |c_i|, the rotation's lever in the Newton step bound
-P_CURVATURE = 53  # 1 if a leg's closure equation is quadratic, 0 if all are linear
-N_PARAMS = 54
-
-#: Newton stopping rule, as in kinematics.direct_kinematics_newton (kinematics.newton_converged).
-NEWTON_TOLERANCE = 1e-15
-NEWTON_MAX_ITERATIONS = 30
-
-
-def pack_design(design) -> tuple[np.ndarray, np.ndarray]:
-    """Float parameter vector and leg kind codes of a design, for the kernel."""
-    prm = np.zeros(N_PARAMS)
-    kinds = np.zeros(3, dtype=np.int64)
-    for i, leg in enumerate(design.legs):
-        kinds[i] = KIND_CODES[leg.kind]
-        prm[P_BASE + 2 * i : P_BASE + 2 * i + 2] = leg.base
-        prm[P_PLAT + 2 * i : P_PLAT + 2 * i + 2] = leg.platform
-        if leg.guide is not None:
-            prm[P_GUIDE + 2 * i : P_GUIDE + 2 * i + 2] = leg.guide
-        prm[P_LINK + i] = leg.link_length
-        prm[P_L1 + i] = leg.proximal_length
-        prm[P_L2 + i] = leg.distal_length
-        prm[P_MODE + i] = leg.mode
-        low, high = leg.joint_limits
-        prm[P_LOW + i], prm[P_HIGH + i] = low, high
-        prm[P_CENTRE + i] = 0.5 * (low + high) if np.isfinite(low) and np.isfinite(high) else 0.0
-        if leg.actuated_is_prismatic:
-            prm[P_T1SCALE + i] = 1.0
-        elif leg.kind == ("RRR", 0):
-            prm[P_T1SCALE + i] = leg.proximal_length
-        else:
-            prm[P_T1SCALE + i] = design.base_scale
-    prm[P_EPS : P_EPS + 3] = design.eps
-    scale = design.platform_scale
-    prm[P_SCALE] = scale
-    prm[P_RESTOL] = 1e-12 * max(scale, 1.0) ** 2
-    prm[P_T2THR] = design.analysis.type2_threshold
-    prm[P_T1THR] = design.analysis.type1_threshold
-    prm[P_DIRTHR] = design.analysis.direction_threshold
-    # Parameters, not compile-time constants: the cached kernel follows a change of them.
-    prm[P_CONT_FIRST] = CONTINUATION_FIRST_STEP
-    prm[P_CONT_MIN] = CONTINUATION_MIN_STEP
-    prm[P_LEVER] = design.platform_lever
-    prm[P_CURVATURE] = closure_curvature(design)
-    return prm, kinds
 
 
 # ------------------------------------------------------------------ small helpers
@@ -248,14 +203,21 @@ def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B):
         B[i] = fq
 
 
+#: How a Newton iteration ended (:func:`step_done`).
+STEP_SMALL, STEP_BOUNDED = 1, 2
+
 #: kinematics.newton_next_step_bound, compiled (one source for both backends).
 next_step_bound = jit_inline(newton_next_step_bound)
 
 
 @jit_inline
 def step_done(prm, A, s0, s1, s2, inverse_norm):
-    """kinematics.newton_converged for one step s computed at A."""
+    """kinematics.newton_converged for one step s computed at A: 0 (go on), STEP_SMALL (the
+    step is below the tolerance: A is within it of the solution's) or STEP_BOUNDED (the
+    bound on the next step is)."""
     scale = prm[P_SCALE]
+    if max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE:
+        return STEP_SMALL
     wrench_norm = max(abs(A[0]) + abs(A[1]), abs(A[3]) + abs(A[4]), abs(A[6]) + abs(A[7]))
     next_step, contraction = next_step_bound(
         abs(s0) + abs(s1),
@@ -267,8 +229,8 @@ def step_done(prm, A, s0, s1, s2, inverse_norm):
         scale,
     )
     if contraction <= 0.5 and next_step <= NEWTON_TOLERANCE:
-        return True
-    return max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE
+        return STEP_BOUNDED
+    return 0
 
 
 @jit_inline
@@ -341,7 +303,7 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
         steps += 1
         # Stop when the step or the bound on the next one is below the tolerance; a
         # non-finite pose stays non-finite (not converged, as in the numpy loop).
-        done = step_done(prm, A, s0, s1, s2, inverse_norm3(A, det3(A)))
+        done = step_done(prm, A, s0, s1, s2, inverse_norm3(A, det3(A))) != 0
         done = done or not finite3(x, y, p)
     tol = prm[P_RESTOL]
     converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol

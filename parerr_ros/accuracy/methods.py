@@ -27,10 +27,12 @@ Two backends give the same results behind the same function names, in the style 
 numpy code. :func:`select_backend` is the one place that chooses: compiled when numba is
 installed and not disabled by ``PARERR_NO_NUMBA=1`` and the method is not ``exhaustive``, and
 the work pays for loading it (see :func:`select_backend`), numpy otherwise. The compiled
-backend (and numba, about half a second of imports and kernel loading) is imported only when it
-is chosen. Each backend module has ``NAME``, ``local_max_errors(design, poses, method,
-edge_points) -> PoseErrors`` (arguments validated) and ``pose_evaluator(design, method,
-edge_points)``, a function ``(x, y, phi) -> PoseErrors`` for one pose.
+backend is imported only when it is chosen, and numba with it (about 0.6 s of imports and type
+registries) only when its JIT kernels are needed: ``corners`` runs the same kernel compiled
+ahead of time when ``make setup`` built it (:mod:`._kernel_ahead`). Each backend module has
+``NAME``, ``local_max_errors(design, poses, method, edge_points) -> PoseErrors`` (arguments
+validated) and ``pose_evaluator(design, method, edge_points)``, a function ``(x, y, phi) ->
+PoseErrors`` for one pose.
 """
 
 from __future__ import annotations
@@ -131,19 +133,23 @@ def select_backend(
             or _solves(method, poses, edge_points) >= COMPILED_MIN_SOLVES
         ):
             compiled = False
-        return _compiled() if compiled else _numpy_backend
+        return _compiled(method, poses) if compiled else _numpy_backend
     if prefer not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (got {prefer!r})")
     if prefer == "compiled" and not compiled:
         if not compiled_available():
             raise ValueError("the compiled backend is unavailable (numba missing or disabled)")
         raise ValueError(f"the compiled backend cannot run method {method!r}")
-    return _compiled() if prefer == "compiled" else _numpy_backend
+    return _compiled(method, poses) if prefer == "compiled" else _numpy_backend
 
 
-def _compiled() -> ModuleType:
-    """The compiled backend, imported on first use (numba with it)."""
-    return importlib.import_module(_COMPILED_MODULE)
+def _compiled(method: str, poses: int | None) -> ModuleType:
+    """The compiled backend, imported on first use, ready for ``poses`` poses of ``method``
+    (its ``prepare`` imports numba and the JIT kernels unless the kernel compiled ahead of
+    time will do)."""
+    backend = importlib.import_module(_COMPILED_MODULE)
+    backend.prepare(method, poses)
+    return backend
 
 
 def local_max_errors(

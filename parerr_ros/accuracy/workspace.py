@@ -30,8 +30,12 @@ class DiskWorkspace:
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Boolean mask, shape (...), for points of shape (..., 2) [m]."""
-        d = points - self.center
-        return np.hypot(d[..., 0], d[..., 1]) < self.radius - BOUNDARY_MARGIN
+        return self.contains_xy(points[..., 0], points[..., 1])
+
+    def contains_xy(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        """:meth:`contains` for coordinates given apart, broadcast against each other (a grid:
+        columns (1, W) and rows (H, 1) give the (H, W) mask, with the same bits)."""
+        return np.hypot(px - self.center[0], py - self.center[1]) < self.radius - BOUNDARY_MARGIN
 
     def describe(self) -> str:
         return f"disk r={self.radius:g} m about ({self.center[0]:g}, {self.center[1]:g}) m"
@@ -50,9 +54,11 @@ class RectangleWorkspace:
         return self.lower.copy(), self.upper.copy()
 
     def contains(self, points: np.ndarray) -> np.ndarray:
-        inside_low = points > self.lower + BOUNDARY_MARGIN
-        inside_high = points < self.upper - BOUNDARY_MARGIN
-        return np.all(inside_low & inside_high, axis=-1)
+        return self.contains_xy(points[..., 0], points[..., 1])
+
+    def contains_xy(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        low, high = self.lower + BOUNDARY_MARGIN, self.upper - BOUNDARY_MARGIN
+        return ((px > low[0]) & (px < high[0])) & ((py > low[1]) & (py < high[1]))
 
     def describe(self) -> str:
         (x_low, y_low), (x_high, y_high) = self.lower, self.upper
@@ -71,9 +77,14 @@ class PolygonWorkspace:
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
     def contains(self, points: np.ndarray) -> np.ndarray:
-        px, py = points[..., 0], points[..., 1]
-        inside = np.zeros(px.shape, dtype=bool)
-        near_edge = np.zeros(px.shape, dtype=bool)
+        return self.contains_xy(points[..., 0], points[..., 1])
+
+    def contains_xy(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        # Every term that depends on one coordinate only is computed on it alone (a row's
+        # crossing abscissa, a column's offset): on a grid that is H or W values, not H x W.
+        shape = np.broadcast_shapes(np.shape(px), np.shape(py))
+        inside = np.zeros(shape, dtype=bool)
+        near_edge = np.zeros(shape, dtype=bool)
         start = self.vertices
         end = np.roll(self.vertices, -1, axis=0)
         for (x1, y1), (x2, y2) in zip(start, end, strict=True):
@@ -88,7 +99,9 @@ class PolygonWorkspace:
             line = np.abs((px - x1) * (y2 - y1) - (py - y1) * (x2 - x1))
             candidates = np.nonzero(line <= 2.0 * BOUNDARY_MARGIN * max(length, 1e-300))
             if candidates[0].size:
-                near = distance_to_segment(px[candidates], py[candidates], x1, y1, x2, y2)
+                cx = np.broadcast_to(px, shape)[candidates]
+                cy = np.broadcast_to(py, shape)[candidates]
+                near = distance_to_segment(cx, cy, x1, y1, x2, y2)
                 near_edge[candidates] |= near <= BOUNDARY_MARGIN
         return inside & ~near_edge
 
@@ -138,6 +151,4 @@ def grid_points(workspace: Workspace, step: float) -> tuple[np.ndarray, np.ndarr
     first, last = _grid_indices(workspace, step)
     xs = np.arange(first[0], last[0] + 1) * step
     ys = np.arange(first[1], last[1] + 1) * step
-    gx, gy = np.meshgrid(xs, ys)
-    inside = workspace.contains(np.stack([gx, gy], axis=-1))
-    return xs, ys, inside
+    return xs, ys, workspace.contains_xy(xs[None, :], ys[:, None])

@@ -1,5 +1,5 @@
-"""The ``parerr`` command line (entry point :func:`main`)."""
+"""The ``parerr`` command line (:func:`main`; the console script is :func:`run`)."""
 
-from .main import main
+from .main import main, run
 
-__all__ = ["main"]
+__all__ = ["main", "run"]

@@ -8,10 +8,7 @@ called while poses keep flowing, the node is stopped with SIGINT and its MCAP lo
 from __future__ import annotations
 
 import math
-import signal
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -35,6 +32,10 @@ def add_commands(commands) -> dict:
 
 
 def cmd_demo(args, parser) -> int:
+    import signal
+    import subprocess
+    import threading
+
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import SingleThreadedExecutor

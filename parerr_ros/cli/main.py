@@ -10,6 +10,7 @@ Interfaces are SI (m, rad); human-readable output shows µm and degrees, labelle
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from collections.abc import Callable
 
@@ -55,5 +56,15 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The console script: :func:`main`, then exit with its code."""
+    code = main()
+    # The interpreter's last garbage collection at exit walks every object still alive
+    # (numba's type registries alone: 0.2-0.5 s after a map, measured); the command's outputs
+    # are written and closed by now, so leave them out of it.
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

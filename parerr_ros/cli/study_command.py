@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 from ..accuracy import units
-from ..studies import StudyError, load_study
 
 DESCRIPTION = """\
 Score candidate designs over a required workspace with the exact local maximum errors, on Dask
@@ -67,6 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     """Run the ``study`` command; returns the exit status."""
+    from ..studies import StudyError, load_study
     from ..studies.runner import Progress, dask_client
     from ..studies.study import run_study
     from ..studies.table import TableMismatchError

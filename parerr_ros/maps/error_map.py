@@ -140,7 +140,8 @@ def compute_error_map(
         )
     xs, ys, inside = grid_points(design.workspace, step)
     shape = inside.shape
-    rows, cols = np.nonzero(inside)
+    flat = np.flatnonzero(inside)
+    rows, cols = np.divmod(flat, shape[1])
     poses = np.stack([xs[cols], ys[rows], np.full(rows.size, phi)], axis=1)
 
     position = np.full(shape, np.nan)
@@ -160,12 +161,12 @@ def compute_error_map(
         result: PoseErrors = local_max_errors(
             design, poses[chunk], method_used, edge_points_used, backend=backend
         )
-        where = (rows[chunk], cols[chunk])
-        position[where] = result.max_position_error
-        orientation[where] = result.max_orientation_error
-        status[where] = result.status
-        position_method[where] = result.position_method
-        orientation_method[where] = result.orientation_method
+        where = flat[chunk]  # the grids are C-ordered: reshape(-1) is a view
+        position.reshape(-1)[where] = result.max_position_error
+        orientation.reshape(-1)[where] = result.max_orientation_error
+        status.reshape(-1)[where] = result.status
+        position_method.reshape(-1)[where] = result.position_method
+        orientation_method.reshape(-1)[where] = result.orientation_method
         if progress is not None:
             progress(min(start + size, len(poses)), len(poses))
     return ErrorMap(
