@@ -69,7 +69,8 @@ def run_phases(robot: str, step: float, out: Path) -> dict:
     mark("imports")
     design = load_design(robot)
     mark("design")
-    # The map's first kernel call pays for importing numba and loading the cached kernel.
+    # The map's first kernel call pays for loading the kernel: the one built ahead of time, or
+    # (not built) importing numba and loading the JIT kernel from its cache.
     centre = [[*(sum(b) / 2 for b in zip(*design.workspace.bounds(), strict=True)), 0.0]]
     local_max_errors(design, centre, "corners", backend="compiled")
     mark("kernel load")

@@ -229,11 +229,15 @@ def kernel_bounds(name: str, design, poses: np.ndarray, rate: float, threads: in
     cores = len(os.sched_getaffinity(0))
     # Per pose: 3 inputs + 16 + 11 bytes of output columns, ~160 B; a few MB/s per thread.
     traffic = rate * (3 * 8 + 16 * 8 + 11) / 1e6
+    from parerr_ros.accuracy import _kernel_ahead
+
+    which = "built ahead of time" if _kernel_ahead.corner_poses() is not None else "JIT"
     report(
         "bound",
-        f"{name}: corner kernel bound by the Newton chains: {steps:.2f} steps per corner solve "
-        f"(2 is the floor of the 1e-15 step rule: one step, one that confirms), 8 solves per "
-        f"pose, {per_pose_ns:.0f} ns per pose on 1 thread; {threads} threads give "
+        f"{name}: corner kernel ({which}) bound by the Newton chains: {steps:.2f} steps per "
+        f"corner solve (1 is the floor: one step, whose bound shows the next one below 1e-15; "
+        f"then one closure evaluation at the solution for the singularity checks), 8 solves "
+        f"per pose, {per_pose_ns:.0f} ns per pose on 1 thread; {threads} threads give "
         f"{rate * one / len(poses):.2f}x of 1 thread (machine shared, {cores} cores); "
         f"memory traffic {traffic:.0f} MB/s, far below the memory bandwidth",
     )
