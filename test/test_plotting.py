@@ -194,7 +194,7 @@ def test_map_cli_progress_on_a_terminal(tmp_path, capsys, monkeypatch, prr):
     assert main([*argv, "--out", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
     assert "100 %" in err and "\r" in err
-    assert calls and calls[0] < errormap_module.CHUNK_POSES == 20_000  # restored afterwards
+    assert calls and calls[0] < errormap_module.CHUNK_POSES == 200_000  # restored afterwards
     # Chunking for the bar does not change the numbers.
     chunked = np.load(tmp_path / "a" / "errors.npz")
     reference = original(prr, 0.0, 0.004)

@@ -291,8 +291,8 @@ def corner_poses(prm, kinds, poses, fout, iout, stats):
         best_pos_at = 0
         best_ori_at = 0
         for c in range(8):
-            px, py, pp = start[c, 0], start[c, 1], start[c, 2]
             x, y, p = pose[c, 0], pose[c, 1], pose[c, 2]
+            px, py, pp = start[c, 0], start[c, 1], start[c, 2]
             first_order = pose_distance(scale, px, py, pp, x0, y0, p0)
             deviation = pose_distance(scale, x, y, p, px, py, pp)
             ok = converged[c] and deviation <= 0.5 * first_order + 1e-12

@@ -144,12 +144,13 @@ def inverse_leg(kind, prm, i, cx, cy):
     """legs.LegGeometry.inverse for one leg and one attachment point."""
     dx = cx - prm[P_BASE + 2 * i]
     dy = cy - prm[P_BASE + 2 * i + 1]
-    dist = math.hypot(dx, dy)
     if kind == RPR0:
         q = math.atan2(dy, dx)
         if prm[P_MODE + i] < 0.0:
             q = q + math.pi
-        return wrap(q, prm[P_CENTRE + i]) if dist > 0.0 else math.nan
+        # hypot(dx, dy) > 0, without the call: NaN gives NaN either way.
+        return wrap(q, prm[P_CENTRE + i]) if dx != 0.0 or dy != 0.0 else math.nan
+    dist = math.hypot(dx, dy)
     if kind == RPR1:
         return dist if dist > 0.0 else math.nan
     if kind == PRR:

@@ -26,8 +26,10 @@ MAX_GRID_NODES = 50_000_000
 #: Status value of grid nodes outside the workspace (never analysed).
 OUTSIDE = 255
 
-#: Poses analysed per call of the core, so memory stays bounded for large maps.
-CHUNK_POSES = 20_000
+#: Poses analysed per call of the core, so memory stays bounded for large maps (~30 MB of
+#: kernel output per call); large enough that the threads rarely wait for each other at the
+#: end of a call.
+CHUNK_POSES = 200_000
 
 
 @dataclass
