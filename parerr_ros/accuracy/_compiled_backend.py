@@ -83,10 +83,9 @@ def _corner_kernel():
     return _kernel_ahead.corner_poses() or _jit().corner_poses
 
 
-def prepare(method: str, poses: int | None) -> None:
+def prepare(method: str) -> None:
     """Load the kernel ``method`` needs now (numba and the JIT kernels unless the corner
-    kernel compiled ahead of time does), so that the first call does not pay for it.
-    ``poses``: the caller's whole work, if known (unused: every size runs the same kernel)."""
+    kernel compiled ahead of time does), so that the first call does not pay for it."""
     if method == "corners":
         _corner_kernel()
     else:

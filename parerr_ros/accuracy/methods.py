@@ -133,22 +133,22 @@ def select_backend(
             or _solves(method, poses, edge_points) >= COMPILED_MIN_SOLVES
         ):
             compiled = False
-        return _compiled(method, poses) if compiled else _numpy_backend
+        return _compiled(method) if compiled else _numpy_backend
     if prefer not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (got {prefer!r})")
     if prefer == "compiled" and not compiled:
         if not compiled_available():
             raise ValueError("the compiled backend is unavailable (numba missing or disabled)")
         raise ValueError(f"the compiled backend cannot run method {method!r}")
-    return _compiled(method, poses) if prefer == "compiled" else _numpy_backend
+    return _compiled(method) if prefer == "compiled" else _numpy_backend
 
 
-def _compiled(method: str, poses: int | None) -> ModuleType:
-    """The compiled backend, imported on first use, ready for ``poses`` poses of ``method``
-    (its ``prepare`` imports numba and the JIT kernels unless the kernel compiled ahead of
-    time will do)."""
+def _compiled(method: str) -> ModuleType:
+    """The compiled backend, imported on first use, with the kernel of ``method`` loaded (its
+    ``prepare`` imports numba and the JIT kernels unless the kernel compiled ahead of time
+    will do)."""
     backend = importlib.import_module(_COMPILED_MODULE)
-    backend.prepare(method, poses)
+    backend.prepare(method)
     return backend
 
 
