@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import CONTINUATION_FIRST_STEP, CONTINUATION_MIN_STEP, closure_curvature
+from .kinematics import (  # noqa: F401 - NEWTON_TOLERANCE: the kernel's, from here
+    CONTINUATION_FIRST_STEP,
+    CONTINUATION_MIN_STEP,
+    NEWTON_TOLERANCE,
+    closure_curvature,
+)
 
 # Leg kinds.
 RPR0, RPR1, PRR, RRR = 0, 1, 2, 3
@@ -41,8 +46,7 @@ P_LEVER = 52  # largest |c_i|, the rotation's lever in the Newton step bound
 P_CURVATURE = 53  # 1 if a leg's closure equation is quadratic, 0 if all are linear
 N_PARAMS = 54
 
-#: Newton stopping rule, as in kinematics.direct_kinematics_newton (kinematics.newton_converged).
-NEWTON_TOLERANCE = 1e-15
+#: Newton stopping rule, as in kinematics.direct_kinematics_newton (kinematics.newton_step_done).
 NEWTON_MAX_ITERATIONS = 30
 
 

@@ -213,7 +213,7 @@ next_step_bound = jit_inline(newton_next_step_bound)
 
 @jit_inline
 def step_done(prm, A, s0, s1, s2, inverse_norm):
-    """kinematics.newton_converged for one step s computed at A: 0 (go on), STEP_SMALL (the
+    """kinematics.newton_step_done for one step s computed at A: 0 (go on), STEP_SMALL (the
     step is below the tolerance: A is within it of the solution's) or STEP_BOUNDED (the
     bound on the next step is)."""
     scale = prm[P_SCALE]

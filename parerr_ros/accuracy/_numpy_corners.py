@@ -17,10 +17,7 @@ import numpy as np
 
 from .box import BoxSolution, box_corners, solve_box
 from .design import RobotDesign
-from .kinematics import closure_curvature, newton_next_step_bound
-
-#: The stopping rule of :func:`.kinematics.direct_kinematics_newton`.
-NEWTON_TOLERANCE = 1e-15
+from .kinematics import newton_step_done
 
 
 def _closure(design: RobotDesign, x, y, phi, q, trig):
@@ -89,8 +86,7 @@ def _solve(design, nominal, q0, jacobian):
     q = (q0[:, None, :] + dq).reshape(-1, 3)
     predicted = (nominal[:, None, :] + np.einsum("nij,mj->nmi", jacobian, dq)).reshape(-1, 3)
     x, y, p = predicted[:, 0].copy(), predicted[:, 1].copy(), predicted[:, 2].copy()
-    scale, lever = design.platform_scale, design.platform_lever
-    curvature = closure_curvature(design)
+    scale = design.platform_scale
     revolute = any(leg.kind in (("RPR", 0), ("RRR", 0)) for leg in design.legs)
     trig = (np.sin(q), np.cos(q)) if revolute else None  # q is fixed during the solves
     active = slice(None)  # all solves at first, then the indices of those still moving
@@ -102,15 +98,10 @@ def _solve(design, nominal, q0, jacobian):
         x[active] -= s0
         y[active] -= s1
         p[active] -= s2
-        step_phi = np.abs(s2)
         wrench_norm = np.abs(rows[0][0]) + np.abs(rows[0][1])
         for row in rows[1:]:
             wrench_norm = np.maximum(wrench_norm, np.abs(row[0]) + np.abs(row[1]))
-        next_step, contraction = newton_next_step_bound(
-            np.abs(s0) + np.abs(s1), step_phi, wrench_norm, inverse_norm, lever, curvature, scale
-        )
-        done = np.maximum(np.abs(s0), np.abs(s1)) + scale * step_phi <= NEWTON_TOLERANCE
-        done |= (contraction <= 0.5) & (next_step <= NEWTON_TOLERANCE)
+        done = newton_step_done(design, s0, s1, s2, wrench_norm, inverse_norm)
         active = np.flatnonzero(~done) if isinstance(active, slice) else active[~done]
         if not active.size:
             break

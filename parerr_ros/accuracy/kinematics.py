@@ -171,18 +171,23 @@ def inverse_norm3(a_matrix: np.ndarray) -> np.ndarray:
         return np.abs(adjugate3(a_matrix)).sum(axis=-1).max(axis=-1) / np.abs(det3(a_matrix))
 
 
-def newton_converged(design, step, a_matrix, tolerance):
-    """Where the Newton step (..., 3), computed at A (..., 3, 3), ends the iteration: the step
+#: Newton's stopping tolerance on a step [m and rad, scaled] (:func:`newton_step_done`).
+NEWTON_TOLERANCE = 1e-15
+
+
+def newton_step_done(design, s0, s1, s2, wrench_norm, inverse_norm, tolerance=NEWTON_TOLERANCE):
+    """Where the Newton step (s0, s1, s2), computed at a matrix A, ends the iteration: the step
     is below ``tolerance``, or :func:`newton_next_step_bound` shows that the next one would
     be (the new pose then is within ``tolerance`` of the one the rule "iterate until a step
-    is below tolerance" returns, one system evaluation earlier). (...) bool."""
+    is below tolerance" returns, one system evaluation earlier). Components (...) each, with
+    wrench_norm = max_i (|A_i0| + |A_i1|) and inverse_norm = ||A^-1||_inf; (...) bool."""
     scale = design.platform_scale
-    size = np.abs(step[..., :2]).max(axis=-1) + scale * np.abs(step[..., 2])
+    size = np.maximum(np.abs(s0), np.abs(s1)) + scale * np.abs(s2)
     next_step, contraction = newton_next_step_bound(
-        np.abs(step[..., 0]) + np.abs(step[..., 1]),
-        np.abs(step[..., 2]),
-        np.abs(a_matrix[..., :, :2]).sum(axis=-1).max(axis=-1),
-        inverse_norm3(a_matrix),
+        np.abs(s0) + np.abs(s1),
+        np.abs(s2),
+        wrench_norm,
+        inverse_norm,
         design.platform_lever,
         closure_curvature(design),
         scale,
@@ -195,7 +200,7 @@ def direct_kinematics_newton(
     q: np.ndarray,
     start: np.ndarray,
     *,
-    tolerance: float = 1e-15,
+    tolerance: float = NEWTON_TOLERANCE,
     max_iterations: int = 30,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Newton-Raphson on F(X, q) = 0 from ``start``; the assembly mode is the one of ``start``.
@@ -203,7 +208,7 @@ def direct_kinematics_newton(
     Args:
         q: (..., 3) active joints; start: (..., 3) initial poses (e.g. nominal + J dq).
         tolerance: stop when a Newton step, or the bound on the step after it
-            (:func:`newton_converged`), is below this [m and rad, scaled].
+            (:func:`newton_step_done`), is below this [m and rad, scaled].
     Returns:
         poses: (..., 3); converged: (...) bool (step and residual small, finite).
     """
@@ -233,7 +238,11 @@ def _newton(design, q, start, tolerance, max_iterations):
             poses = current
         else:
             poses[active] = current
-        moving = ~newton_converged(design, step, a_matrix, tolerance)
+        wrench_norm = np.abs(a_matrix[..., :, :2]).sum(axis=-1).max(axis=-1)
+        done = newton_step_done(
+            design, *np.moveaxis(step, -1, 0), wrench_norm, inverse_norm3(a_matrix), tolerance
+        )
+        moving = ~done
         active = np.flatnonzero(moving) if active is None else active[moving]
         if not active.size:
             break
