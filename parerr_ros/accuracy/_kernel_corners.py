@@ -50,6 +50,7 @@ from ._kernel_legs import (
     continuation,
     finite3,
     forward_jacobian,
+    inverse_norm3,
     jit,
     jit_inline,
     newton,
@@ -67,18 +68,15 @@ drop_stale_cache(__file__, _kernel_analysis.__file__)
 @jit_inline
 def solve3_norm(A, r0, r1, r2):
     """A^-1 r by the adjugate, with one division (1 / det A) instead of three; also returns
-    ||A^-1||_inf."""
+    ||A^-1||_inf (:func:`._kernel_legs.inverse_norm3`, whose cofactors the compiler shares)."""
     a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
-    m0, m1, m2 = e * k - f * h, c * h - b * k, b * f - c * e
-    m3, m4, m5 = f * g - d * k, a * k - c * g, c * d - a * f
-    m6, m7, m8 = d * h - e * g, b * g - a * h, a * e - b * d
-    inv = 1.0 / (a * m0 + b * m3 + c * m6)
-    x0 = (m0 * r0 + m1 * r1 + m2 * r2) * inv
-    x1 = (m3 * r0 + m4 * r1 + m5 * r2) * inv
-    x2 = (m6 * r0 + m7 * r1 + m8 * r2) * inv
-    rows = max(abs(m0) + abs(m1) + abs(m2), abs(m3) + abs(m4) + abs(m5))
-    rows = max(rows, abs(m6) + abs(m7) + abs(m8))
-    return x0, x1, x2, rows * abs(inv)
+    m0, m3, m6 = e * k - f * h, f * g - d * k, d * h - e * g
+    det = a * m0 + b * m3 + c * m6
+    inv = 1.0 / det
+    x0 = (m0 * r0 + (c * h - b * k) * r1 + (b * f - c * e) * r2) * inv
+    x1 = (m3 * r0 + (a * k - c * g) * r1 + (c * d - a * f) * r2) * inv
+    x2 = (m6 * r0 + (b * g - a * h) * r1 + (a * e - b * d) * r2) * inv
+    return x0, x1, x2, inverse_norm3(A, det)
 
 
 @jit_inline
