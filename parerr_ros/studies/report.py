@@ -8,17 +8,6 @@ from pathlib import Path
 from .params import candidate_mapping, place_window
 from .scoring import metric_names
 
-#: Objective columns copied into the summary (SI units).
-SUMMARY_METRICS = (
-    "worst_position_error",
-    "p95_position_error",
-    "worst_orientation_error",
-    "fraction_ok",
-    "min_singularity_measure",
-    "stroke",
-    "required_stroke",
-)
-
 
 def best_row(rows: list[dict], objective: str) -> dict | None:
     """The feasible row with the smallest objective (ties: smaller design id), or None."""
@@ -75,7 +64,7 @@ def row_summary(spec, row: dict | None) -> dict | None:
     """Parameters and objectives of one row (SI), for ``summary.json``."""
     if row is None:
         return None
-    names = [*SUMMARY_METRICS, *metric_names(len(spec.orientations))[len(SUMMARY_METRICS) :]]
+    names = metric_names(len(spec.orientations))  # every objective column (SI units)
     return {
         "design_id": row["design_id"],
         "parameters": {label: row[label] for label in spec.labels},
