@@ -27,7 +27,6 @@ Every figure is repeated --repeats times; min / median / max and the run count a
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 import platform
 import statistics
@@ -41,7 +40,7 @@ sys.path.insert(0, str(HERE.parent))
 
 from parerr_ros.studies import load_study, run_study  # noqa: E402
 from parerr_ros.studies.params import candidate_mapping  # noqa: E402
-from parerr_ros.studies.runner import StudyRunner  # noqa: E402
+from parerr_ros.studies.runner import StudyRunner, dask_client  # noqa: E402
 from parerr_ros.studies.scoring import ScoringSettings, score_batch  # noqa: E402
 from parerr_ros.studies.search import qmc_value_sets  # noqa: E402
 from parerr_ros.studies.table import ResultsTable  # noqa: E402
@@ -80,8 +79,6 @@ def main() -> int:
     parser.add_argument("--tasks", type=int, default=300, help="no-op tasks for the overhead")
     args = parser.parse_args()
 
-    from distributed import Client, LocalCluster, as_completed
-
     os.environ["PARERR_THREADS"] = "1"
     spec = study_spec(args.step, args.designs, args.batch_size)
     settings = ScoringSettings(spec.orientations, spec.step, spec.method, spec.edge_points)
@@ -108,53 +105,52 @@ def main() -> int:
 
     per_design_1 = []
     for workers in (1, 2):
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",
-            silence_logs=logging.ERROR,
-            env={"PARERR_THREADS": "1"},
-        )
-        client = Client(cluster)
-        client.run(score_batch, batch[:1], settings)  # warm every worker
-        rates, inside = [], []
-        for _ in range(args.repeats):
-            with tempfile.TemporaryDirectory() as folder:
-                table = ResultsTable(
-                    Path(folder), spec.labels, len(spec.orientations), spec.study_hash()
-                )
-                runner = StudyRunner(spec, table, client)
-                started = time.perf_counter()
-                runner.evaluate(value_sets, args.batch_size)
-                rates.append(runner.evaluated / (time.perf_counter() - started))
-                inside.append(statistics.mean(r["seconds"] for r in table.rows.values()) * 1e3)
-        print(f"designs/s with {workers} worker(s):            {spread(rates)}")
-        print(f"  scoring inside the worker [ms/design]:  {spread(inside)}")
-        if workers == 1:
-            per_design_1 = [1e3 / rate for rate in rates]
-            overhead = []
-            for _ in range(args.repeats):
-                started = time.perf_counter()
-                futures = [client.submit(no_op, i, pure=False) for i in range(args.tasks)]
-                for _future in as_completed(futures):
-                    pass
-                overhead.append((time.perf_counter() - started) / args.tasks * 1e3)
-            print(f"no-op task round trip, 1 worker [ms/task]: {spread(overhead)}")
-        if workers == 2:
-            outputs = []
-            for _ in range(args.repeats):
-                with tempfile.TemporaryDirectory() as folder:
-                    run_study(spec, Path(folder), client)  # scores, then writes the outputs
-                    started = time.perf_counter()
-                    run_study(spec, Path(folder), client)  # all resumed: outputs only
-                    outputs.append(time.perf_counter() - started)
-            print(f"outputs per run (table, best.yaml, png) [s]: {spread(outputs)}")
-        client.close()
-        cluster.close()
+        with dask_client(workers=workers) as client:  # the cluster `parerr study` starts
+            per_design_1 += bench_workers(client, workers, spec, settings, batch, value_sets, args)
     extra = [p - statistics.median(direct) for p in per_design_1]
     print(f"Dask + table overhead per design, 1 worker [ms]: {spread(extra)}")
     return 0
+
+
+def bench_workers(client, workers, spec, settings, batch, value_sets, args) -> list[float]:
+    """Designs/s, scoring time inside the worker and (1 worker) the no-op task round trip,
+    (2 workers) the outputs of a resumed run. Returns the ms per design of each run with 1
+    worker (none with 2)."""
+    from distributed import as_completed
+
+    client.run(score_batch, batch[:1], settings)  # warm every worker
+    rates, inside = [], []
+    for _ in range(args.repeats):
+        with tempfile.TemporaryDirectory() as folder:
+            table = ResultsTable(
+                Path(folder), spec.labels, len(spec.orientations), spec.study_hash()
+            )
+            runner = StudyRunner(spec, table, client)
+            started = time.perf_counter()
+            runner.evaluate(value_sets, args.batch_size)
+            rates.append(runner.evaluated / (time.perf_counter() - started))
+            inside.append(statistics.mean(r["seconds"] for r in table.rows.values()) * 1e3)
+    print(f"designs/s with {workers} worker(s):            {spread(rates)}")
+    print(f"  scoring inside the worker [ms/design]:  {spread(inside)}")
+    if workers == 1:
+        overhead = []
+        for _ in range(args.repeats):
+            started = time.perf_counter()
+            futures = [client.submit(no_op, i, pure=False) for i in range(args.tasks)]
+            for _future in as_completed(futures):
+                pass
+            overhead.append((time.perf_counter() - started) / args.tasks * 1e3)
+        print(f"no-op task round trip, 1 worker [ms/task]: {spread(overhead)}")
+    if workers == 2:
+        outputs = []
+        for _ in range(args.repeats):
+            with tempfile.TemporaryDirectory() as folder:
+                run_study(spec, Path(folder), client)  # scores, then writes the outputs
+                started = time.perf_counter()
+                run_study(spec, Path(folder), client)  # all resumed: outputs only
+                outputs.append(time.perf_counter() - started)
+        print(f"outputs per run (table, best.yaml, png) [s]: {spread(outputs)}")
+    return [1e3 / rate for rate in rates] if workers == 1 else []
 
 
 if __name__ == "__main__":
