@@ -55,7 +55,7 @@ from ._design_parser import (
     parse_orientations,
     parse_workspace,
 )
-from .field_check import FieldCheck
+from .field_check import FieldCheck, FieldProblemsError
 from .legs import LegGeometry
 from .workspace import Workspace
 
@@ -69,14 +69,11 @@ MAX_EDGE_POINTS = 201
 MAX_DESIGN_FILE_BYTES = 1_000_000
 
 
-class DesignError(ValueError):
+class DesignError(FieldProblemsError):
     """A design that cannot be used; ``problems`` lists ``(field path, reason)`` pairs."""
 
-    def __init__(self, problems: list[tuple[str, str]], source: str = "design"):
-        self.problems = problems
-        self.source = source
-        lines = "\n".join(f"  - {path}: {reason}" for path, reason in problems)
-        super().__init__(f"invalid robot design ({source}), {len(problems)} problem(s):\n{lines}")
+    WHAT = "robot design"
+    DEFAULT_SOURCE = "design"
 
 
 @dataclass(frozen=True)

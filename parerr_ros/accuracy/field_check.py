@@ -8,6 +8,27 @@ from typing import Any
 import numpy as np
 
 
+class FieldProblemsError(ValueError):
+    """Problems found by a :class:`FieldCheck`: ``problems`` lists ``(field path, reason)``
+    pairs, ``source`` names the input. Subclasses name what was read (:attr:`WHAT`)."""
+
+    #: What was read, for the message ("robot design", "study spec").
+    WHAT = "input"
+    #: ``source`` when none is given.
+    DEFAULT_SOURCE = "input"
+
+    def __init__(self, problems: list[tuple[str, str]], source: str | None = None):
+        self.problems = problems
+        self.source = self.DEFAULT_SOURCE if source is None else source
+        lines = "\n".join(f"  - {path}: {reason}" for path, reason in problems)
+        count = len(problems)
+        super().__init__(f"invalid {self.WHAT} ({self.source}), {count} problem(s):\n{lines}")
+
+    def one_line(self) -> str:
+        """All problems on one line, each led by its field path."""
+        return "; ".join(f"{path}: {reason}" for path, reason in self.problems)
+
+
 class FieldCheck:
     """Collects (field path, reason) problems while reading a nested mapping (a design, a study
     spec), so that every problem is reported at once."""

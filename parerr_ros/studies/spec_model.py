@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..accuracy.field_check import FieldCheck as CoreFieldCheck
+from ..accuracy.field_check import FieldProblemsError
 from .scoring import count_names, metric_names
 
 STRATEGIES = ("grid", "sobol", "lhs", "optimize")
@@ -38,18 +39,11 @@ RESERVED_COLUMNS = {
 RESERVED_PREFIXES = ("worst_position_error_o", "worst_orientation_error_o")
 
 
-class StudyError(ValueError):
+class StudyError(FieldProblemsError):
     """An unusable study spec; ``problems`` lists ``(field path, reason)`` pairs."""
 
-    def __init__(self, problems: list[tuple[str, str]], source: str = "study"):
-        self.problems = problems
-        self.source = source
-        lines = "\n".join(f"  - {path}: {reason}" for path, reason in problems)
-        super().__init__(f"invalid study spec ({source}), {len(problems)} problem(s):\n{lines}")
-
-    def one_line(self) -> str:
-        """All problems on one line, each led by its field path."""
-        return "; ".join(f"{path}: {reason}" for path, reason in self.problems)
+    WHAT = "study spec"
+    DEFAULT_SOURCE = "study"
 
 
 @dataclass(frozen=True)
