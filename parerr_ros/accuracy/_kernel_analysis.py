@@ -65,11 +65,13 @@ from ._kernel_legs import (
     RPR0,
     RRR,
     continuation,
+    continuation_work,
     finite3,
     forward_jacobian,
     inverse_leg,
     jit,
     jit_inline,
+    jit_plain,
     newton,
     orientation_error,
     pose_distance,
@@ -136,8 +138,9 @@ def analyse_poses(prm, kinds, poses, method, interior, n_inner, fout, iout, stat
     box.box_edge_interiors (edge by edge, along +axis); unused unless edges are needed.
     stats: int64 (4,), incremented by Newton steps and solves at corners, then at edge points.
     """
-    # Scratch, allocated once per block. fab: F, A (row-major 3x3), diag B of one solve.
-    fab = (np.empty(3), np.empty(9), np.empty(3))
+    # Scratch, allocated once per block. fab: F, A (row-major 3x3), diag B of one solve,
+    # and the continuation's scratch.
+    fab = (np.empty(3), np.empty(9), np.empty(3), continuation_work())
     # J0 at the nominal pose, Jc at a corner (row-major 3x3).
     jac = (np.empty(9), np.empty(9))
     # q0, q, sin q, cos q, dq, sin q0, cos q0.
@@ -189,17 +192,12 @@ def analyse_poses(prm, kinds, poses, method, interior, n_inner, fout, iout, stat
         )
 
 
-@jit
+@jit_plain
 def analyse_one(prm, kinds, x0, y0, p0, method, interior, n_inner, fo, io, scratch, trig_q, stats):
-    """One pose: the stages in order; fo, io are its output rows."""
+    """One pose: the stages in order; fo, io are its output rows. Without reference counting
+    (:data:`._kernel_legs.jit_plain`): everything it uses is in ``scratch``."""
     fab, jac, joints, corners, wrench, values, edge = scratch
-    for k in range(N_FLOAT_OUT):
-        fo[k] = math.nan
-    for k in range(N_INT_OUT):
-        io[k] = 0
-    if not finite3(x0, y0, p0):
-        io[I_STATUS] = S_INVALID
-        io[I_REASON] = R_INVALID
+    if not input_stage(x0, y0, p0, fo, io):
         return
     cos_p = math.cos(p0)
     sin_p = math.sin(p0)
@@ -269,6 +267,20 @@ def analyse_one(prm, kinds, x0, y0, p0, method, interior, n_inner, fo, io, scrat
 
 
 @jit_inline
+def input_stage(x0, y0, p0, fo, io):
+    """Resets the output rows (NaN, 0); False (status INVALID set) for a non-finite pose."""
+    for k in range(N_FLOAT_OUT):
+        fo[k] = math.nan
+    for k in range(N_INT_OUT):
+        io[k] = 0
+    if not finite3(x0, y0, p0):
+        io[I_STATUS] = S_INVALID
+        io[I_REASON] = R_INVALID
+        return False
+    return True
+
+
+@jit_inline
 def nominal_stage(prm, kinds, x0, y0, sin_p, cos_p, q0, fo, io):
     """Inverse kinematics into q0 and fo; False (status UNREACHABLE set) when a leg cannot
     reach the pose or its joint box leaves the joint limits."""
@@ -300,14 +312,14 @@ def corner_stage(prm, kinds, nominal, trig_q, fab, J0, joints, corners, wrench, 
     wrenches into ``wrench``). Returns (min Type 2 measure, min Type 1 measure, Type 2 sign
     flip, Type 1 sign flip, all corners converged)."""
     x0, y0, p0, sin_p, cos_p = nominal
-    F, A, B = fab
+    F, A, B, work = fab
     q0, q, sq, cq, dq, sq0, cq0 = joints
     corner_pose, corner_a, corner_b, corner_unit, _ = corners
     scale = prm[P_SCALE]
     for i in range(3):
         sq0[i] = math.sin(q0[i]) if trig_q else 0.0
         cq0[i] = math.cos(q0[i]) if trig_q else 0.0
-    system(prm, kinds, x0, y0, sin_p, cos_p, q0, sq0, cq0, F, A, B)
+    system(prm, kinds, x0, y0, sin_p, cos_p, q0, sq0, cq0, F, A, B, 0)
     forward_jacobian(A, B, J0)
     type2_nominal, type1_nominal_0, type1_nominal_1, type1_nominal_2 = wrench_measures(
         prm, A, B, wrench, 0
@@ -340,7 +352,7 @@ def corner_stage(prm, kinds, nominal, trig_q, fab, J0, joints, corners, wrench, 
         deviation = pose_distance(scale, x, y, p, px, py, pp)
         ok = ok and deviation <= 0.5 * first_order + 1e-12
         if not ok:  # large joint errors: follow the path from the nominal pose
-            x, y, p, ok, steps = continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B)
+            x, y, p, ok, steps = continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work)
             stats[0] += steps
         all_corners_ok = all_corners_ok and ok
         corner_pose[c, 0] = x
@@ -504,7 +516,7 @@ def edge_stage(
     x0, y0, p0, sin_p, cos_p = nominal
     edges_position, edges_orientation = wanted
     best_pos, best_ori = best
-    F, A, B = fab
+    F, A, B, work = fab
     q0, q, sq, cq, dq, sq0, cq0 = joints
     corner_pose, corner_a, corner_b, corner_unit, _ = corners
     prev_pose, prev_a, prev_b, prev_dq, prev_w, prev_w2 = edge
@@ -574,7 +586,7 @@ def edge_stage(
                 sx, sy, sp = px, py, pp
             if not accepted:  # as the numpy path: follow the path from the nominal pose
                 x, y, p, accepted, steps = continuation(
-                    prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B
+                    prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work
                 )
                 stats[2] += steps
             if not accepted:

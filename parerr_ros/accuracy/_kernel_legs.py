@@ -74,12 +74,17 @@ if AVAILABLE:
     #: As :data:`jit`, inlined into its callers (numba IR inlining): small hot helpers and
     #: the analysis stages.
     jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+    #: As :data:`jit`, without numba's reference counting (NRT): for the corner kernel's
+    #: loop over poses. With it, every array an inlined helper takes (F, A, B and the
+    #: scratch rows) is counted in and out per call with atomic operations: 26-40 % of the
+    #: kernel's time (perf). Such functions allocate nothing: their callers pass scratch.
+    jit_plain = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 else:  # pragma: no cover
 
     def jit(function):
         return function
 
-    jit_inline = jit
+    jit_inline = jit_plain = jit
 
 
 # ------------------------------------------------------------------ small helpers
@@ -139,7 +144,7 @@ def sincos_near(theta, theta0, sin0, cos0):
     return sin0 * cos_d + cos0 * sin_d, cos0 * cos_d - sin0 * sin_d
 
 
-@jit
+@jit_inline
 def inverse_leg(kind, prm, i, cx, cy):
     """legs.LegGeometry.inverse for one leg and one attachment point."""
     dx = cx - prm[P_BASE + 2 * i]
@@ -150,8 +155,8 @@ def inverse_leg(kind, prm, i, cx, cy):
             q = q + math.pi
         # hypot(dx, dy) > 0, without the call: NaN gives NaN either way.
         return wrap(q, prm[P_CENTRE + i]) if dx != 0.0 or dy != 0.0 else math.nan
-    dist = math.hypot(dx, dy)
     if kind == RPR1:
+        dist = math.hypot(dx, dy)
         return dist if dist > 0.0 else math.nan
     if kind == PRR:
         ux, uy = prm[P_GUIDE + 2 * i], prm[P_GUIDE + 2 * i + 1]
@@ -161,6 +166,7 @@ def inverse_leg(kind, prm, i, cx, cy):
         root = math.sqrt(square) if square >= 0.0 else math.nan
         return along + prm[P_MODE + i] * root
     l1, l2 = prm[P_L1 + i], prm[P_L2 + i]
+    dist = math.hypot(dx, dy)
     cos_beta = (l1**2 + dist**2 - l2**2) / (2.0 * l1 * dist)
     beta = math.acos(cos_beta) if abs(cos_beta) <= 1.0 else math.nan
     q = math.atan2(dy, dx) + prm[P_MODE + i] * beta
@@ -168,9 +174,13 @@ def inverse_leg(kind, prm, i, cx, cy):
 
 
 @jit_inline
-def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B):
+def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, row):
     """F(X, q), A = dF/dX (row-major 9) and diag B = dF/dq at one pose (kinematics.py);
-    the pose is (x, y) and the sine and cosine of its angle."""
+    the pose is (x, y) and the sine and cosine of its angle.
+
+    The arrays are flat and may hold several systems: q, sq, cq, F, B at [3 row, 3 row + 3),
+    A at [9 row, 9 row + 9) (indices, not views: a view costs two atomic reference counts,
+    a quarter of the corner kernel's time when it took F[c] etc.)."""
     for i in range(3):
         px = prm[P_PLAT + 2 * i]
         py = prm[P_PLAT + 2 * i + 1]
@@ -179,9 +189,10 @@ def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B):
         dx = x + lx - prm[P_BASE + 2 * i]
         dy = y + ly - prm[P_BASE + 2 * i + 1]
         kind = kinds[i]
-        qi = q[i]
+        j = 3 * row + i
+        qi = q[j]
         if kind == RPR0:
-            s, c = sq[i], cq[i]
+            s, c = sq[j], cq[j]
             f, gx, gy, fq = dx * s - dy * c, s, -c, dx * c + dy * s
         elif kind == RPR1:
             f, gx, gy, fq = 0.5 * (dx**2 + dy**2 - qi**2), dx, dy, -qi
@@ -193,15 +204,16 @@ def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B):
             gx, gy, fq = rx, ry, -(rx * ux + ry * uy)
         else:
             l1 = prm[P_L1 + i]
-            rx = dx - l1 * cq[i]
-            ry = dy - l1 * sq[i]
+            rx = dx - l1 * cq[j]
+            ry = dy - l1 * sq[j]
             f = 0.5 * (rx**2 + ry**2 - prm[P_L2 + i] ** 2)
-            gx, gy, fq = rx, ry, -(rx * (l1 * -sq[i]) + ry * (l1 * cq[i]))
-        F[i] = f
-        A[3 * i] = gx
-        A[3 * i + 1] = gy
-        A[3 * i + 2] = lx * gy - ly * gx
-        B[i] = fq
+            gx, gy, fq = rx, ry, -(rx * (l1 * -sq[j]) + ry * (l1 * cq[j]))
+        F[j] = f
+        a = 9 * row + 3 * i
+        A[a] = gx
+        A[a + 1] = gy
+        A[a + 2] = lx * gy - ly * gx
+        B[j] = fq
 
 
 #: How a Newton iteration ended (:func:`step_done`).
@@ -212,14 +224,17 @@ next_step_bound = jit_inline(newton_next_step_bound)
 
 
 @jit_inline
-def step_done(prm, A, s0, s1, s2, inverse_norm):
-    """kinematics.newton_step_done for one step s computed at A: 0 (go on), STEP_SMALL (the
-    step is below the tolerance: A is within it of the solution's) or STEP_BOUNDED (the
-    bound on the next step is)."""
+def step_done(prm, A, row, s0, s1, s2, inverse_norm):
+    """kinematics.newton_step_done for one step s computed at A (at [9 row, 9 row + 9)): 0
+    (go on), STEP_SMALL (the step is below the tolerance: A is within it of the solution's)
+    or STEP_BOUNDED (the bound on the next step is)."""
     scale = prm[P_SCALE]
     if max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE:
         return STEP_SMALL
-    wrench_norm = max(abs(A[0]) + abs(A[1]), abs(A[3]) + abs(A[4]), abs(A[6]) + abs(A[7]))
+    a = 9 * row
+    wrench_norm = max(
+        abs(A[a]) + abs(A[a + 1]), abs(A[a + 3]) + abs(A[a + 4]), abs(A[a + 6]) + abs(A[a + 7])
+    )
     next_step, contraction = next_step_bound(
         abs(s0) + abs(s1),
         abs(s2),
@@ -235,9 +250,12 @@ def step_done(prm, A, s0, s1, s2, inverse_norm):
 
 
 @jit_inline
-def inverse_norm3(A, det):
-    """||A^-1||_inf from A (row-major 9) and det A."""
-    a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
+def inverse_norm3(A, row, det):
+    """||A^-1||_inf from A (row-major 9, at [9 row, 9 row + 9)) and det A."""
+    o = 9 * row
+    a, b, c = A[o], A[o + 1], A[o + 2]
+    d, e, f = A[o + 3], A[o + 4], A[o + 5]
+    g, h, k = A[o + 6], A[o + 7], A[o + 8]
     row0 = abs(e * k - f * h) + abs(c * h - b * k) + abs(b * f - c * e)
     row1 = abs(f * g - d * k) + abs(a * k - c * g) + abs(c * d - a * f)
     row2 = abs(d * h - e * g) + abs(b * g - a * h) + abs(a * e - b * d)
@@ -264,7 +282,7 @@ def solve3(A, r0, r1, r2):
     return x0, x1, x2
 
 
-@jit
+@jit_inline
 def forward_jacobian(A, B, J):
     """J = -A^-1 B (row-major 9), as kinematics.forward_jacobian."""
     a, b, c, d, e, f, g, h, k = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
@@ -294,7 +312,7 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
     done = False
     while True:  # one system call site: the kernel inlines this function twice
         sin_p, cos_p = sincos_near(p, p0, sin_p0, cos_p0)
-        system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B)
+        system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, 0)
         if done or steps == NEWTON_MAX_ITERATIONS:
             break  # F, A, B are at the returned pose
         s0, s1, s2 = solve3(A, F[0], F[1], F[2])
@@ -304,27 +322,35 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
         steps += 1
         # Stop when the step or the bound on the next one is below the tolerance; a
         # non-finite pose stays non-finite (not converged, as in the numpy loop).
-        done = step_done(prm, A, s0, s1, s2, inverse_norm3(A, det3(A))) != 0
+        done = step_done(prm, A, 0, s0, s1, s2, inverse_norm3(A, 0, det3(A))) != 0
         done = done or not finite3(x, y, p)
     tol = prm[P_RESTOL]
     converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol
     return x, y, p, converged, steps
 
 
+@jit_inline
+def continuation_work():
+    """Scratch of :func:`continuation`: q, sin q, cos q (3,) each, A (9,), B (3,) of the
+    last accepted sub-step."""
+    return (np.empty(3), np.empty(3), np.empty(3), np.empty(9), np.empty(3))
+
+
 @jit
-def continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B):
+def continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work):
     """kinematics.direct_kinematics_continuation for one box point, step for step: the
     fallback when Newton from X0 + J dq fails or leaves the nominal assembly mode.
 
     q0, sin q0, cos q0 (3,) at the nominal pose; dq (3,): the joint errors; nominal: (x0, y0,
     p0, sin p0, cos p0). Returns the pose, the convergence flag and the number of Newton
-    steps; F, A, B are left at the returned pose (failed: the last sub-step tried)."""
+    steps; F, A, B are left at the returned pose (failed: the last sub-step tried).
+    work: scratch of :func:`continuation_work` (it allocates nothing: the corner kernel
+    runs without numba's reference counting, see :data:`jit_plain`)."""
     x0, y0, p0, sin_p0, cos_p0 = nominal
-    q, sq, cq = np.empty(3), np.empty(3), np.empty(3)
-    a_prev, b_prev = np.empty(9), np.empty(3)
+    q, sq, cq, a_prev, b_prev = work
     scale = prm[P_SCALE]
     first_step = prm[P_CONT_FIRST]
-    system(prm, kinds, x0, y0, sin_p0, cos_p0, q0, sq0, cq0, F, a_prev, b_prev)
+    system(prm, kinds, x0, y0, sin_p0, cos_p0, q0, sq0, cq0, F, a_prev, b_prev, 0)
     mode = sign(det3(a_prev))
     x, y, p = x0, y0, p0
     t = 0.0
