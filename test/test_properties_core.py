@@ -5,6 +5,7 @@
   fine paths to the corners): every method converges and IK(DKP(q)) = q.
 - Corner maxima never exceed the exhaustive search's (relative 1e-9).
 - Any input (NaN, +-inf, 1e308, denormals, huge eps): a valid status, never an exception.
+- A polygon workspace's grid mask equals its point-by-point test.
 - The design loader: random mutations of the shipped designs are valid or refused with a
   DesignError whose problems name field paths.
 """
@@ -29,6 +30,7 @@ from parerr_ros.accuracy import (
     local_max_errors,
 )
 from parerr_ros.accuracy.box import box_corners, solve_box
+from parerr_ros.accuracy.workspace import PolygonWorkspace, grid_points, polygon_area
 
 BACKENDS = ["numpy"] + (["compiled"] if compiled_available() else [])
 FAST = settings(
@@ -287,3 +289,38 @@ def test_newton_step_bound_holds(mapping, pose, direction, size):
     taken = np.abs(following[:2]).max() + design.platform_scale * abs(following[2])
     rounding = 1e-16 * (1.0 + np.abs(after).max()) * (1.0 + kinematics.inverse_norm3(a_matrix))
     assert taken <= bound + rounding, (taken, bound)
+
+
+@st.composite
+def polygons_and_grids(draw):
+    """A simple star-shaped polygon (3-9 vertices, some snapped to grid nodes so that edges
+    run through nodes, some edges horizontal or vertical) and a grid step about it [m]."""
+    count = draw(st.integers(3, 9))
+    angles = np.sort(draw(st.lists(st.floats(0.0, 2 * math.pi), min_size=count, max_size=count)))
+    assume(np.all(np.diff(angles) > 1e-3))
+    radii = np.array(draw(st.lists(st.floats(0.01, 0.1), min_size=count, max_size=count)))
+    vertices = np.column_stack([radii * np.cos(angles), radii * np.sin(angles)])
+    step = draw(st.sampled_from([0.0005, 0.001, 0.0025]))
+    if draw(st.booleans()):
+        vertices = np.round(vertices / step) * step  # on nodes: edges through nodes
+    if draw(st.booleans()):
+        vertices[1, 1] = vertices[0, 1]  # a horizontal edge
+    if draw(st.booleans()):
+        vertices[2, 0] = vertices[1, 0]  # a vertical edge
+    edges = np.roll(vertices, -1, axis=0) - vertices
+    assume(np.all(np.hypot(edges[:, 0], edges[:, 1]) > 0.0))  # no repeated vertex
+    assume(abs(polygon_area(vertices)) > 1e-6)
+    return vertices, step
+
+
+@settings(FAST, max_examples=150)
+@given(case=polygons_and_grids())
+def test_polygon_grid_mask_is_the_pointwise_test(case):
+    """PolygonWorkspace.grid_mask (runs of parity per row, intervals near the edges) gives
+    the same bits as the point-by-point contains() at every node of the grid."""
+    vertices, step = case
+    workspace = PolygonWorkspace(vertices)
+    xs, ys, inside = grid_points(workspace, step)
+    gx, gy = np.meshgrid(xs, ys)
+    pointwise = workspace.contains(np.stack([gx.ravel(), gy.ravel()], axis=1)).reshape(gx.shape)
+    assert np.array_equal(inside, pointwise)

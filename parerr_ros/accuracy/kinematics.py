@@ -135,10 +135,11 @@ def newton_next_step_bound(step_xy, step_phi, wrench_norm, inverse_norm, lever, 
     its Taylor remainder after the step is at most 1/2 |s_phi|^2 |c_i| |g_i| (the rotation's
     second-order term against the wrench direction g_i) + 1/2 |Delta d|^2 for the quadratic
     models, with |Delta d| <= |s_x| + |s_y| + |c_i| |s_phi|. F at the new pose is exactly that
-    remainder (A s = F), so the next step is at most ||A1^-1|| times it, and ||A1^-1|| <= 2
-    ||A0^-1|| while the change of A over the step keeps ``contraction`` = ||A0^-1|| ||A1 -
-    A0||_inf <= 1/2 (row i of A is (g_i, g_i x R(phi) c_i); g_i changes by Delta d for the
-    quadratic models and not at all for the linear one).
+    remainder (A s = F), so the next step is at most ||A1^-1|| times it, and ||A1^-1|| <=
+    ||A0^-1|| / (1 - contraction) <= (1 + 2 contraction) ||A0^-1|| (Banach's lemma) while the
+    change of A over the step keeps ``contraction`` = ||A0^-1|| ||A1 - A0||_inf <= 1/2 (row i
+    of A is (g_i, g_i x R(phi) c_i); g_i changes by Delta d for the quadratic models and not
+    at all for the linear one).
 
     Works on floats (the compiled kernel) and on arrays alike. Arguments (each scalar or
     (...)): step_xy = |s_x| + |s_y| [m]; step_phi = |s_phi| [rad]; wrench_norm = max_i
@@ -155,7 +156,7 @@ def newton_next_step_bound(step_xy, step_phi, wrench_norm, inverse_norm, lever, 
     turn = lever * step_phi * wrench_norm
     residual = 0.5 * (step_phi * turn + curvature * reach * reach)  # bound on |F| after s
     contraction = inverse_norm * (turn + curvature * reach * (2.0 + reach + lever))
-    next_step = 2.0 * (1.0 + scale) * inverse_norm * residual
+    next_step = (1.0 + scale) * inverse_norm * residual * (1.0 + 2.0 * contraction)
     return next_step, contraction
 
 

@@ -37,6 +37,11 @@ class DiskWorkspace:
         columns (1, W) and rows (H, 1) give the (H, W) mask, with the same bits)."""
         return np.hypot(px - self.center[0], py - self.center[1]) < self.radius - BOUNDARY_MARGIN
 
+    def grid_mask(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """:meth:`contains_xy` at the nodes of the grid of columns xs (W,) and rows ys (H,),
+        both ascending: the (H, W) mask."""
+        return self.contains_xy(xs[None, :], ys[:, None])
+
     def describe(self) -> str:
         return f"disk r={self.radius:g} m about ({self.center[0]:g}, {self.center[1]:g}) m"
 
@@ -59,6 +64,10 @@ class RectangleWorkspace:
     def contains_xy(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         low, high = self.lower + BOUNDARY_MARGIN, self.upper - BOUNDARY_MARGIN
         return ((px > low[0]) & (px < high[0])) & ((py > low[1]) & (py < high[1]))
+
+    def grid_mask(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """:meth:`DiskWorkspace.grid_mask`."""
+        return self.contains_xy(xs[None, :], ys[:, None])
 
     def describe(self) -> str:
         (x_low, y_low), (x_high, y_high) = self.lower, self.upper
@@ -105,6 +114,69 @@ class PolygonWorkspace:
                 near_edge[candidates] |= near <= BOUNDARY_MARGIN
         return inside & ~near_edge
 
+    def grid_mask(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """:meth:`contains_xy` at the nodes of the grid of columns xs (W,) and rows ys (H,),
+        both ascending, with the same bits, in O(H K + H W) for K edges instead of the K
+        passes over the H x W grid of :meth:`contains_xy` (a map's mask was 30-80 ms).
+
+        In a row, the nodes left of an edge's crossing are a prefix of the columns (a
+        searchsorted on xs), so the row is a few runs of constant ray-casting parity; the
+        nodes near an edge's line are an interval of columns, which is widened by two columns
+        for rounding and then tested with :meth:`contains_xy`'s own expressions."""
+        height, width = len(ys), len(xs)
+        near_edge = np.zeros((height, width), dtype=bool)
+        row_index = np.arange(height)
+        crossing_rows, crossing_prefixes = [], []
+        start = self.vertices
+        end = np.roll(self.vertices, -1, axis=0)
+        for (x1, y1), (x2, y2) in zip(start, end, strict=True):
+            crosses = (y1 > ys) != (y2 > ys)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x_cross = x1 + (ys - y1) * (x2 - x1) / (y2 - y1)
+            crossing_rows.append(row_index[crosses])
+            # Columns with xs < x_cross: [0, prefix).
+            crossing_prefixes.append(np.searchsorted(xs, x_cross[crosses], side="left"))
+            length = np.hypot(x2 - x1, y2 - y1)
+            threshold = 2.0 * BOUNDARY_MARGIN * max(length, 1e-300)
+            rows, cols = self._line_candidates(xs, ys, (x1, y1, x2, y2), threshold)
+            if rows.size:
+                px, py = xs[cols], ys[rows]
+                line = np.abs((px - x1) * (y2 - y1) - (py - y1) * (x2 - x1))
+                keep = line <= threshold
+                rows, cols, px, py = rows[keep], cols[keep], px[keep], py[keep]
+                near = distance_to_segment(px, py, x1, y1, x2, y2)
+                near_edge[rows, cols] |= near <= BOUNDARY_MARGIN
+        inside = _parity_runs(
+            np.concatenate(crossing_rows), np.concatenate(crossing_prefixes), height, width
+        )
+        return inside & ~near_edge
+
+    @staticmethod
+    def _line_candidates(xs, ys, edge, threshold):
+        """(rows, cols) of the nodes whose |cross product| with the edge's line may be <=
+        threshold: per row, the columns around the line's abscissa, two more on each side."""
+        x1, y1, x2, y2 = edge
+        slope = y2 - y1  # line(x) = |slope (x - x1) - offset| in a row
+        offset = (ys - y1) * (x2 - x1)
+        width = len(xs)
+        if slope == 0.0:  # horizontal edge: a whole row or nothing
+            rows = np.flatnonzero(np.abs(offset) <= threshold * (1.0 + 1e-9) + 1e-300)
+            lower = np.zeros(rows.size, dtype=np.int64)
+            upper = np.full(rows.size, width, dtype=np.int64)
+        else:
+            centre = x1 + offset / slope
+            half = threshold / abs(slope)
+            lower = np.searchsorted(xs, centre - half, side="left") - 2
+            upper = np.searchsorted(xs, centre + half, side="right") + 2
+            rows = np.arange(len(ys))
+            lower = np.clip(lower, 0, width)
+            upper = np.clip(upper, 0, width)
+        counts = np.maximum(upper - lower, 0)
+        rows = np.repeat(rows, counts)
+        offsets = np.repeat(np.cumsum(counts) - counts, counts)
+        cols = np.repeat(lower, counts) + (np.arange(rows.size) - offsets)
+        return rows, cols
+
     def describe(self) -> str:
         return f"polygon with {len(self.vertices)} vertices"
 
@@ -118,6 +190,28 @@ def distance_to_segment(px, py, x1, y1, x2, y2):
     length_sq = dx * dx + dy * dy
     t = np.clip(((px - x1) * dx + (py - y1) * dy) / length_sq, 0.0, 1.0)
     return np.hypot(px - (x1 + t * dx), py - (y1 + t * dy))
+
+
+def _parity_runs(rows: np.ndarray, prefixes: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H, W) mask whose node (r, j) is True when an odd number of the crossings (rows[i],
+    prefixes[i]) of row r have j < prefix: each row is m + 1 runs of alternating parity
+    between its m sorted prefixes, written with one np.repeat."""
+    order = np.lexsort((prefixes, rows))
+    rows, prefixes = rows[order], prefixes[order]
+    per_row = np.bincount(rows, minlength=height)
+    runs_per_row = per_row + 1
+    first_run = np.cumsum(runs_per_row) - runs_per_row
+    rank = np.arange(rows.size) - (np.cumsum(per_row) - per_row)[rows]
+    ends = np.empty(int(runs_per_row.sum()), dtype=np.int64)
+    ends[first_run[rows] + rank] = prefixes
+    ends[first_run + per_row] = width
+    starts = np.empty_like(ends)
+    starts[1:] = ends[:-1]
+    starts[first_run] = 0
+    run_row = np.repeat(np.arange(height), runs_per_row)
+    run_rank = np.arange(ends.size) - first_run[run_row]
+    parity = ((per_row[run_row] - run_rank) & 1).astype(bool)
+    return np.repeat(parity, ends - starts).reshape(height, width)
 
 
 def polygon_area(vertices: np.ndarray) -> float:
@@ -151,4 +245,4 @@ def grid_points(workspace: Workspace, step: float) -> tuple[np.ndarray, np.ndarr
     first, last = _grid_indices(workspace, step)
     xs = np.arange(first[0], last[0] + 1) * step
     ys = np.arange(first[1], last[1] + 1) * step
-    return xs, ys, workspace.contains_xy(xs[None, :], ys[:, None])
+    return xs, ys, workspace.grid_mask(xs, ys)
