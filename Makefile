@@ -99,10 +99,13 @@ $(VENV)/.stamp-msgs: $(MSG_SOURCES) $(VENV)/.stamp-deps
 # --no-build-isolation: build with the pinned setuptools from the venv.
 # setuptools' editable installs silently skip data_files, so install_data_files.py
 # links them (package.xml, config/*.yaml, ament index marker) into <venv>/share.
+# The package is byte-compiled as a regular pip install would be (an editable one is not):
+# where PYTHONDONTWRITEBYTECODE is set, every parerr process would compile it again.
 $(VENV)/.stamp-pkg: $(PKG_SOURCES) $(VENV)/.stamp-deps
 	$(PIP) install --no-deps --no-build-isolation --use-pep517 -e .
 	$(PY) tools/install_data_files.py $(VENV)
 	test -x $(VENV)/bin/parerr && test -x $(VENV)/bin/parerr_node
+	$(PY) -m compileall -q parerr_ros
 	touch $@
 
 # The compiled kernel (~1 min): the corner kernel built ahead of time into an extension

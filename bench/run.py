@@ -234,10 +234,12 @@ def kernel_bounds(name: str, design, poses: np.ndarray, rate: float, threads: in
     which = "built ahead of time" if _kernel_ahead.corner_poses() is not None else "JIT"
     report(
         "bound",
-        f"{name}: corner kernel ({which}) bound by the Newton chains: {steps:.2f} steps per "
-        f"corner solve (1 is the floor: one step, whose bound shows the next one below 1e-15; "
-        f"then one closure evaluation at the solution for the singularity checks), 8 solves "
-        f"per pose, {per_pose_ns:.0f} ns per pose on 1 thread; {threads} threads give "
+        f"{name}: corner kernel ({which}) bound by its arithmetic (a flat profile over the "
+        f"closure equations, 3x3 solves and singularity measures; no reference counting in "
+        f"its loop): {steps:.2f} Newton steps per corner solve (1 is the floor: one step, "
+        f"whose bound shows the next one below 1e-15; then one closure evaluation at the "
+        f"solution for the singularity checks), 8 solves per pose, {per_pose_ns:.0f} ns per "
+        f"pose on 1 thread; {threads} threads give "
         f"{rate * one / len(poses):.2f}x of 1 thread (machine shared, {cores} cores); "
         f"memory traffic {traffic:.0f} MB/s, far below the memory bandwidth",
     )

@@ -150,6 +150,8 @@ def test_3prr_corners_match_20_interval_edges(paper_maps, prr):
         edges = compute_error_map(prr, phi, 0.02, "edges", 21)
         corners = compute_error_map(prr, phi, 0.02, "corners")
         ok = corners.status == Status.OK
+        # Equal to Newton's tolerance (1e-15): the corners-only kernel starts half of its
+        # corner solves from the opposite corner's solution, the edge analysis from X0 + J dq.
         np.testing.assert_allclose(
-            edges.max_position_error[ok], corners.max_position_error[ok], rtol=1e-12
+            edges.max_position_error[ok], corners.max_position_error[ok], rtol=1e-12, atol=2e-15
         )

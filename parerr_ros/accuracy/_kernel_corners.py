@@ -117,33 +117,68 @@ def measures(A, B, row, inv_scale, inv_t1_0, inv_t1_1, inv_t1_2):
 
 
 @jit_inline
-def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback):
-    """Newton at the 8 corners in lockstep: iteration k of every corner still moving, then
-    iteration k + 1, so that the CPU overlaps 8 independent dependency chains (a single
-    Newton is bound by the latency of its chain, not by arithmetic).
+def squared_measures(A, B, row, inv_t1_0, inv_t1_1, inv_t1_2):
+    """The corner measures of :func:`measures` without square roots, with one division.
+
+    Returns (usable, det A, (Type 2 / inv_scale)^2, the Type 1 measures of legs 1-3 times
+    |g_i| (same signs), their squares). Their minima are those of :func:`measures` squared
+    (equal to rounding), and the signs are those of det A and of B_i. usable is False when
+    |g_0|^2 |g_1|^2 |g_2|^2 is not a positive finite number: :func:`measures` then."""
+    o = 9 * row
+    a, b, c = A[o], A[o + 1], A[o + 2]
+    d, e, f = A[o + 3], A[o + 4], A[o + 5]
+    g, h, k = A[o + 6], A[o + 7], A[o + 8]
+    n0, n1, n2 = a * a + b * b, d * d + e * e, g * g + h * h
+    product = n0 * n1 * n2
+    if not (0.0 < product < math.inf):
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    inverse = 1.0 / product
+    det = a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g)
+    u0 = B[3 * row] * inv_t1_0
+    u1 = B[3 * row + 1] * inv_t1_1
+    u2 = B[3 * row + 2] * inv_t1_2
+    return (
+        True,
+        det,
+        det * det * inverse,
+        u0,
+        u1,
+        u2,
+        u0 * u0 * (n1 * n2 * inverse),
+        u1 * u1 * (n0 * n2 * inverse),
+        u2 * u2 * (n0 * n1 * inverse),
+    )
+
+
+@jit_inline
+def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback, first):
+    """Newton at corners first .. first + 3 in lockstep: iteration k of every corner still
+    moving, then iteration k + 1, so that the CPU overlaps independent dependency chains (a
+    single Newton is bound by the latency of its chain, not by arithmetic).
 
     corner: (start (8, 3), pose (8, 3), q, sin q, cos q (24,) each, converged (8,),
-    bounded (8,), steps (8,) int); F, A, B: (24,), (72,), (24,), corner c's system at
-    [3 c, 3 c + 3) and [9 c, 9 c + 9), left at each corner's solution (flat, indexed: no
-    views in this loop). Stopping rule and tests of :func:`._kernel_legs.newton` (a step, or
-    the bound on the next one, below 1e-15; at most 30 steps; then F, A, B at the solution
-    and the residual test there), without its last evaluation after a step below 1e-15: F,
-    A and B are then those of the iterate that step was computed at (within 1e-15 of the
-    solution). A corner that does not converge this way is solved again from its start by
-    :func:`._kernel_legs.newton` (and its fallbacks).
+    bounded (8,), steps (8,) int); pose holds each corner's initial point on entry and its
+    solution on return. F, A, B: (24,), (72,), (24,), corner c's system at [3 c, 3 c + 3) and
+    [9 c, 9 c + 9), left at each corner's solution (flat, indexed: no views in this loop).
+    Stopping rule and tests of :func:`._kernel_legs.newton` (a step, or the bound on the next
+    one, below 1e-15; at most 30 steps; then F, A, B at the solution and the residual test
+    there), without its last evaluation after a step below 1e-15: F, A and B are then those
+    of the iterate that step was computed at (within 1e-15 of the solution). A corner that
+    does not converge this way is solved again from its start (the first-order prediction)
+    by :func:`._kernel_legs.newton` (and its fallbacks).
     fallback: scratch (F, A, B, continuation work) of one solve. Returns the total number of
     steps."""
     start, pose, q, sq, cq, converged, bounded, steps = corner
     tol = prm[P_RESTOL]
-    moving = 8
-    for c in range(8):
-        pose[c, 0], pose[c, 1], pose[c, 2] = start[c, 0], start[c, 1], start[c, 2]
+    last = first + 4
+    moving = 4
+    for c in range(first, last):
         steps[c] = 0
         converged[c] = False
     for _ in range(NEWTON_MAX_ITERATIONS):
         if moving == 0:
             break
-        for c in range(8):
+        for c in range(first, last):
             if steps[c] < 0:
                 continue  # done
             x, y, p = pose[c, 0], pose[c, 1], pose[c, 2]
@@ -161,7 +196,7 @@ def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback):
                 bounded[c] = how == STEP_BOUNDED
                 steps[c] = -steps[c]  # done, stays negative
                 moving -= 1
-    for c in range(8):
+    for c in range(first, last):
         if converged[c] and bounded[c]:  # F, A, B at the solution
             x, y, p = pose[c, 0], pose[c, 1], pose[c, 2]
             sin_p, cos_p = sincos_near(p, p0, sin_p0, cos_p0)
@@ -172,7 +207,7 @@ def lockstep_newton(prm, kinds, p0, sin_p0, cos_p0, corner, F, A, B, fallback):
         converged[c] = converged[c] and residual <= tol
     total = 0
     fF, fA, fB, _ = fallback
-    for c in range(8):
+    for c in range(first, last):
         total += abs(steps[c])
         if converged[c]:
             continue
@@ -315,10 +350,25 @@ def corner_pose(prm, kinds, x0, y0, p0, trig_q, inverse_scales, scratch):
         start[c, 0] = x0 + (J0[0] * d0 + J0[1] * d1 + J0[2] * d2)
         start[c, 1] = y0 + (J0[3] * d0 + J0[4] * d1 + J0[5] * d2)
         start[c, 2] = p0 + (J0[6] * d0 + J0[7] * d1 + J0[8] * d2)
-    steps = lockstep_newton(prm, kinds, p0, sin_p, cos_p, corner, Fs, As, Bs, fallback)
-    min_t2 = math.inf
+    # Corners 0-3 from their first-order predictions; then each opposite corner 7 - c (dq ->
+    # -dq) from X_c - 2 J dq_c, since X(dq) + X(-dq) = 2 X0 + O(|dq|^4): its start is off by
+    # O(|dq|^3) instead of O(|dq|^2), and one Newton step is enough (3-RPR: 1.53 steps per
+    # corner solve from the first-order start alone).
+    for c in range(4):
+        pose[c, 0], pose[c, 1], pose[c, 2] = start[c, 0], start[c, 1], start[c, 2]
+    steps = lockstep_newton(prm, kinds, p0, sin_p, cos_p, corner, Fs, As, Bs, fallback, 0)
+    for c in range(4):
+        a = 7 - c
+        if converged[c]:
+            pose[a, 0] = pose[c, 0] - 2.0 * (start[c, 0] - x0)
+            pose[a, 1] = pose[c, 1] - 2.0 * (start[c, 1] - y0)
+            pose[a, 2] = pose[c, 2] - 2.0 * (start[c, 2] - p0)
+        else:
+            pose[a, 0], pose[a, 1], pose[a, 2] = start[a, 0], start[a, 1], start[a, 2]
+    steps += lockstep_newton(prm, kinds, p0, sin_p, cos_p, corner, Fs, As, Bs, fallback, 4)
+    min_t2 = min_t2_squared = math.inf
     any_t2 = False
-    min_t1 = math.inf
+    min_t1 = min_t1_squared = math.inf
     any_t1 = False
     type2_flip = False
     type1_flip = False
@@ -344,18 +394,38 @@ def corner_pose(prm, kinds, x0, y0, p0, trig_q, inverse_scales, scratch):
             for k in range(3):
                 Bs[3 * c + k] = fallback[2][k]
         all_ok = all_ok and ok
-        t2, t1_0, t1_1, t1_2 = measures(As, Bs, c, inv_scale, inv_t1_0, inv_t1_1, inv_t1_2)
-        if not math.isnan(t2):
-            any_t2 = True
-            min_t2 = min(min_t2, abs(t2))
-        if sign(t2) != sign_t2n:  # NaN compares unequal, as np.sign(NaN) != s
-            type2_flip = True
-        for t1, reference in ((t1_0, sign_t1n_0), (t1_1, sign_t1n_1), (t1_2, sign_t1n_2)):
-            if not math.isnan(t1):
-                any_t1 = True
-                min_t1 = min(min_t1, abs(t1))
-            if sign(t1) != reference:
-                type1_flip = True
+        usable, det, t2_squared, u0, u1, u2, s0, s1, s2 = squared_measures(
+            As, Bs, c, inv_t1_0, inv_t1_1, inv_t1_2
+        )
+        if usable:  # the square roots and divisions of measures() were 10 % of the kernel
+            if not math.isnan(t2_squared):
+                any_t2 = True
+                min_t2_squared = min(min_t2_squared, t2_squared)
+            if sign(det) != sign_t2n:  # NaN compares unequal, as np.sign(NaN) != s
+                type2_flip = True
+            for u, squared, reference in (
+                (u0, s0, sign_t1n_0),
+                (u1, s1, sign_t1n_1),
+                (u2, s2, sign_t1n_2),
+            ):
+                if not math.isnan(squared):
+                    any_t1 = True
+                    min_t1_squared = min(min_t1_squared, squared)
+                if sign(u) != reference:
+                    type1_flip = True
+        else:
+            t2, t1_0, t1_1, t1_2 = measures(As, Bs, c, inv_scale, inv_t1_0, inv_t1_1, inv_t1_2)
+            if not math.isnan(t2):
+                any_t2 = True
+                min_t2 = min(min_t2, abs(t2))
+            if sign(t2) != sign_t2n:
+                type2_flip = True
+            for t1, reference in ((t1_0, sign_t1n_0), (t1_1, sign_t1n_1), (t1_2, sign_t1n_2)):
+                if not math.isnan(t1):
+                    any_t1 = True
+                    min_t1 = min(min_t1, abs(t1))
+                if sign(t1) != reference:
+                    type1_flip = True
         ex = x - x0
         ey = y - y0
         position = ex * ex + ey * ey  # squared: one square root at the end
@@ -364,6 +434,8 @@ def corner_pose(prm, kinds, x0, y0, p0, trig_q, inverse_scales, scratch):
             best_pos, best_pos_at = position, c
         if orientation > best_ori:
             best_ori, best_ori_at = orientation, c
+    min_t2 = min(min_t2, math.sqrt(min_t2_squared) * inv_scale)
+    min_t1 = min(min_t1, math.sqrt(min_t1_squared))
     # np.minimum propagates NaN; np.nanmin of an all-NaN slice is NaN.
     min_type2 = math.nan if math.isnan(t2n) or not any_t2 else min(abs(t2n), min_t2)
     nominal_t1 = math.nan
