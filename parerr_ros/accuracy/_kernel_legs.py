@@ -95,9 +95,11 @@ def finite3(x, y, p):
     return math.isfinite(x) and math.isfinite(y) and math.isfinite(p)
 
 
-@jit
+@jit_inline
 def numpy_mod(a, b):
     """numpy's floating ``np.mod`` (result has the sign of b)."""
+    if 0.0 <= a < b:  # fmod returns a itself there: the same bits without the libm call
+        return a
     mod = np.fmod(a, b)
     if mod != 0.0:
         if (b < 0.0) != (mod < 0.0):
@@ -107,7 +109,7 @@ def numpy_mod(a, b):
     return mod
 
 
-@jit
+@jit_inline
 def wrap(angle, centre):
     return centre + numpy_mod(angle - centre + math.pi, 2.0 * math.pi) - math.pi
 
@@ -298,9 +300,10 @@ def forward_jacobian(A, B, J):
         b * g - a * h,
         a * e - b * d,
     )
+    inverse = 1.0 / det  # one division instead of nine (equal to rounding)
     for r in range(3):
         for col in range(3):
-            J[3 * r + col] = -(adj[3 * r + col] / det) * B[col]
+            J[3 * r + col] = -(adj[3 * r + col] * inverse) * B[col]
 
 
 @jit_inline
