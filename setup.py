@@ -33,7 +33,7 @@ setup(
     entry_points={
         "console_scripts": [
             "parerr = parerr_ros.cli:run",
-            "parerr_node = parerr_ros.ros.node:main",
+            "parerr_node = parerr_ros.ros.entry:run",
         ],
     },
 )

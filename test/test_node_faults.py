@@ -5,6 +5,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -270,3 +271,39 @@ def test_a_full_disk_stops_the_log_not_the_poses(tmp_path, client):
         assert 0 < counts["/parerr/pose_error"] < poses
     finally:
         subprocess.run(["umount", str(disk)], capture_output=True)
+
+
+INTERRUPT_DURING_SET_UP = """
+import os, signal, sys, time
+from parerr_ros.ros import node
+def interrupting_worker():  # after the log is open: Ctrl-C arrives, as from a terminal
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(0.5)
+    raise AssertionError("SIGINT did not interrupt the start-up")
+node.ComputeWorker = interrupting_worker
+sys.exit(node.main(["--ros-args", "--params-file", sys.argv[1]]))
+"""
+
+INTERRUPT_DURING_IMPORTS = """
+import os, signal, sys, threading
+threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)).start()
+from parerr_ros.ros.entry import run
+sys.exit(run())
+"""
+
+
+def test_ctrl_c_during_start_up_ends_in_one_line_and_a_readable_log(tmp_path):
+    """SIGINT while the node sets itself up (its log already open) or while it imports
+    rclpy: exit status 130, one line, no traceback; the log is closed, with its summary."""
+    log = tmp_path / "interrupted.mcap"
+    params = write_params(tmp_path / "params.yaml", mcap_path=str(log))
+    for script, args in ((INTERRUPT_DURING_SET_UP, [str(params)]), (INTERRUPT_DURING_IMPORTS, [])):
+        done = subprocess.run(
+            [sys.executable, "-c", script, *args], capture_output=True, text=True, timeout=120
+        )
+        assert done.returncode == 130, done.stderr
+        assert "Traceback" not in done.stderr
+        assert done.stderr.strip().splitlines() == ["parerr_node: interrupted during start-up"]
+    with log.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None and summary.statistics.message_count == 0

@@ -50,6 +50,14 @@ class AccuracyNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("parerr", **kwargs)
+        try:
+            self._set_up()
+        except BaseException:  # bad config, or Ctrl-C during start-up: close what is open
+            self.close()
+            self.destroy_node()
+            raise
+
+    def _set_up(self) -> None:
         declare_parameters(self)
         self.settings = settings = read_settings(self)
         self.design = settings.design
@@ -270,13 +278,27 @@ class AccuracyNode(Node):
                 self._log.write_request(self.map_service_name, message, call_id=call_id)
 
     def close(self) -> None:
-        """Finalize the MCAP log and stop the worker (idempotent)."""
-        self.pose_stream.set_log(None)
-        with self._log_lock:
-            if self._log is not None:
-                self._log.close()
-                self._log = None
-        self._worker.close()
+        """Finalize the MCAP log and stop the worker (idempotent; also after a start-up that
+        stopped half-way)."""
+        pose_stream = getattr(self, "pose_stream", None)
+        if pose_stream is not None:
+            pose_stream.set_log(None)
+        lock = getattr(self, "_log_lock", None)
+        if lock is not None:
+            with lock:
+                if self._log is not None:
+                    self._log.close()
+                    self._log = None
+        worker = getattr(self, "_worker", None)
+        if worker is not None:
+            worker.close()
+
+
+def interrupted_during_start_up() -> int:
+    """Exit status 130 (SIGINT) with one line instead of a traceback."""
+    print("parerr_node: interrupted during start-up", file=sys.stderr)
+    rclpy.try_shutdown()
+    return 130
 
 
 def main(args: list[str] | None = None) -> int:
@@ -292,6 +314,14 @@ def main(args: list[str] | None = None) -> int:
         print(f"parerr_node: bad configuration: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return interrupted_during_start_up()
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C during start-up: rclpy's handler shut the context down, so the next rcl call
+        # of the constructor failed; the node has closed what it had opened.
+        return interrupted_during_start_up()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
