@@ -95,10 +95,11 @@ def _analyse_chunk(design, nominal, q0, indices, method, edge_points, result: Po
     type2 = kinematics.type2_measure(design, box.a_matrix)  # (n, 8)
     type1 = kinematics.type1_measure(design, box.a_matrix, box.b_diagonal)  # (n, 8, 3)
     with np.errstate(invalid="ignore"):
-        min_type2 = np.minimum(np.abs(type2_nominal), np.nanmin(np.abs(type2), axis=1))
+        # fmin.reduce is nanmin without its warning for an all-NaN slice (NaN there too).
+        min_type2 = np.minimum(np.abs(type2_nominal), np.fmin.reduce(np.abs(type2), axis=1))
         type2_flip = np.any(np.sign(type2) != np.sign(type2_nominal)[:, None], axis=1)
         min_type1 = np.minimum(
-            np.abs(type1_nominal).min(axis=1), np.nanmin(np.abs(type1), axis=(1, 2))
+            np.abs(type1_nominal).min(axis=1), np.fmin.reduce(np.abs(type1), axis=(1, 2))
         )
         type1_flip = np.any(np.sign(type1) != np.sign(type1_nominal)[:, None, :], axis=(1, 2))
     result.min_type2_measure[indices] = min_type2

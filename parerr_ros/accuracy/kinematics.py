@@ -426,4 +426,5 @@ def type1_measure(design: RobotDesign, a_matrix: np.ndarray, b_diagonal: np.ndar
             scales.append(leg.proximal_length)
         else:
             scales.append(design.base_scale)
-    return b_diagonal / norms / np.array(scales)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # inf/NaN: flagged
+        return b_diagonal / norms / np.array(scales)

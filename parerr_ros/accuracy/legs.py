@@ -144,11 +144,11 @@ class LegGeometry:
             normal = np.array([-self.guide[1], self.guide[0]])
             along = d @ self.guide
             across = d @ normal
-            with np.errstate(invalid="ignore"):
+            with np.errstate(invalid="ignore", over="ignore"):  # out of reach: NaN
                 root = np.sqrt(self.link_length**2 - across**2)
             return along + self.mode * root
         l1, l2 = self.proximal_length, self.distal_length
-        with np.errstate(invalid="ignore", divide="ignore"):
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # out of reach: NaN
             cos_beta = (l1**2 + dist**2 - l2**2) / (2.0 * l1 * dist)
             beta = np.arccos(np.where(np.abs(cos_beta) <= 1.0, cos_beta, np.nan))
         q = np.arctan2(d[..., 1], d[..., 0]) + self.mode * beta
