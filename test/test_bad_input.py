@@ -77,6 +77,11 @@ def _problems(mapping):
             "workspace",
             "below",
         ),
+        (  # a list as the type (from a YAML "type: []"): no TypeError from the lookup
+            lambda d: d.update(workspace={"type": [], "center": [0, 0], "radius": 0.2}),
+            "workspace.type",
+            "disk, polygon or rectangle",
+        ),
         (lambda d: d.update(orientations=[]), "orientations", "non-empty"),
         (lambda d: d.update(analysis={"method": "magic"}), "analysis.method", "one of"),
         (lambda d: d.update(analysis={"edge_points": 1}), "analysis.edge_points", ">= 2"),
@@ -91,6 +96,22 @@ def test_each_malformed_field_is_named(change, field, reason):
     assert field in problems, problems
     assert reason in problems[field]
     assert field in message
+
+
+def test_absurd_lengths_give_a_design_or_a_named_problem():
+    """A 1e200 m link (its square overflows a Python float) loads or is refused, never an
+    OverflowError; a pose of it gets a status."""
+    for name in ("paper-3prr", "paper-3rpr"):
+        mapping = _paper_mapping(name)
+        for leg in mapping["legs"]:
+            leg.update({"link_length": 1e200} if "link_length" in leg else {"base": [1e200, 0]})
+        try:
+            design = design_from_mapping(mapping)
+        except DesignError as error:
+            assert error.problems
+            continue
+        result = local_max_errors(design, np.zeros(3), "corners", backend="numpy")
+        assert int(result.status[0]) in {int(s) for s in Status}
 
 
 def test_all_problems_are_reported_together():

@@ -138,7 +138,7 @@ def parse_workspace(value: Any, check: FieldCheck) -> Workspace | None:
         "polygon": {"type", "vertices"},
         "rectangle": {"type", "lower", "upper"},
     }
-    if kind not in expected:
+    if not isinstance(kind, str) or kind not in expected:  # a list would not even hash
         check.fail("workspace.type", f"must be disk, polygon or rectangle (got {kind!r})")
         return None
     for key in value:

@@ -119,9 +119,9 @@ def solve3(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 def forward_jacobian(a_matrix: np.ndarray, b_diagonal: np.ndarray) -> np.ndarray:
     """J = -A^-1 B, (..., 3, 3): column j is dX/dq_j."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # singular: inf/NaN
         inverse = adjugate3(a_matrix) / det3(a_matrix)[..., None, None]
-    return -inverse * b_diagonal[..., None, :]
+        return -inverse * b_diagonal[..., None, :]
 
 
 # -------------------------------------------------------------- direct kinematics

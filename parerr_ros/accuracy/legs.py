@@ -75,9 +75,9 @@ class LegGeometry:
             return 0.5 * (d[..., 0] ** 2 + d[..., 1] ** 2 - q**2)
         if self.kind == ("PRR", 0):
             r = d - q[..., None] * self.guide
-            return 0.5 * (r[..., 0] ** 2 + r[..., 1] ** 2 - self.link_length**2)
+            return 0.5 * (r[..., 0] ** 2 + r[..., 1] ** 2 - np.square(self.link_length))
         r = self._distal_vector(d, q)
-        return 0.5 * (r[..., 0] ** 2 + r[..., 1] ** 2 - self.distal_length**2)
+        return 0.5 * (r[..., 0] ** 2 + r[..., 1] ** 2 - np.square(self.distal_length))
 
     def gradients(self, c_point: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Partial derivatives of f: (df/dC with shape (..., 2), df/dq with shape (...)).
@@ -109,7 +109,7 @@ class LegGeometry:
         if self.kind == ("PRR", 0):
             ux, uy = self.guide
             rx, ry = dx - q * ux, dy - q * uy
-            return 0.5 * (rx**2 + ry**2 - self.link_length**2), rx, ry, -(rx * ux + ry * uy)
+            return 0.5 * (rx**2 + ry**2 - np.square(self.link_length)), rx, ry, -(rx * ux + ry * uy)
         s = np.sin(q) if sin_q is None else sin_q
         c = np.cos(q) if cos_q is None else cos_q
         if self.kind == ("RPR", 0):
@@ -117,7 +117,7 @@ class LegGeometry:
         l1 = self.proximal_length
         rx, ry = dx - l1 * c, dy - l1 * s
         tangent = -(rx * (l1 * -s) + ry * (l1 * c))
-        return 0.5 * (rx**2 + ry**2 - self.distal_length**2), rx, ry, tangent
+        return 0.5 * (rx**2 + ry**2 - np.square(self.distal_length)), rx, ry, tangent
 
     def _distal_vector(self, d: np.ndarray, q: np.ndarray) -> np.ndarray:
         """C - B for the RRR leg, B being the elbow."""
@@ -145,11 +145,12 @@ class LegGeometry:
             along = d @ self.guide
             across = d @ normal
             with np.errstate(invalid="ignore", over="ignore"):  # out of reach: NaN
-                root = np.sqrt(self.link_length**2 - across**2)
+                root = np.sqrt(np.square(self.link_length) - across**2)
             return along + self.mode * root
+        # np.square: a Python float's ** raises OverflowError where numpy gives inf.
         l1, l2 = self.proximal_length, self.distal_length
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # out of reach: NaN
-            cos_beta = (l1**2 + dist**2 - l2**2) / (2.0 * l1 * dist)
+            cos_beta = (np.square(l1) + dist**2 - np.square(l2)) / (2.0 * l1 * dist)
             beta = np.arccos(np.where(np.abs(cos_beta) <= 1.0, cos_beta, np.nan))
         q = np.arctan2(d[..., 1], d[..., 0]) + self.mode * beta
         return _wrap_into(q, self.joint_limits)
