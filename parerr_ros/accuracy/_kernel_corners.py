@@ -1,12 +1,15 @@
 """Compiled kernel, part 3: the ``corners`` method alone, without what it does not need.
 
 :func:`corner_poses` fills the same output columns as :func:`._kernel_analysis.analyse_poses`
-with method ``corners``, from the same stages and the same arithmetic (inverse kinematics and
-joint limits, Newton at the 8 corners from X0 + J dq, the singularity and convergence checks),
-but keeps nothing per corner beyond the running maxima: no stored corner poses, A and B
-matrices, wrench lines or corner Jacobians, and no section III conditions (they only choose
-between corners and edges; their columns stay 0 / NaN, as in the numpy backend). Scratch is
-allocated once per block, and the per-pose work is inlined into one loop.
+with method ``corners``, from the same stages (inverse kinematics and joint limits, Newton at
+the 8 corners, the singularity and convergence checks), but keeps nothing per corner beyond
+the running maxima: no stored corner poses, A and B matrices, wrench lines or corner
+Jacobians, and no section III conditions (they only choose between corners and edges; their
+columns stay 0 / NaN, as in the numpy backend). Newton starts from X0 + J dq at corners 0-3
+and from the opposite corner's solution at corners 4-7; the singularity measures are taken
+squared. Its answers equal the analysis kernel's to Newton's tolerance (1e-15), not to the
+bit. Scratch is allocated once per block by :func:`corner_poses`, and the per-pose work is
+inlined into the loop of :func:`corner_block`, which runs without reference counting.
 """
 
 from __future__ import annotations
