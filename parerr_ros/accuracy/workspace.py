@@ -96,22 +96,17 @@ class PolygonWorkspace:
         near_edge = np.zeros(shape, dtype=bool)
         start = self.vertices
         end = np.roll(self.vertices, -1, axis=0)
-        for (x1, y1), (x2, y2) in zip(start, end, strict=True):
+        for edge in zip(start[:, 0], start[:, 1], end[:, 0], end[:, 1], strict=True):
             # Even-odd ray casting towards +x.
-            crosses = (y1 > py) != (y2 > py)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                x_cross = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
+            crosses, x_cross = _edge_crossing(edge, py)
             inside ^= crosses & (px < x_cross)
             # Only points near the edge's line can be near the edge: the segment distance
             # is computed for those (the same test, on far fewer points).
-            length = np.hypot(x2 - x1, y2 - y1)
-            line = np.abs((px - x1) * (y2 - y1) - (py - y1) * (x2 - x1))
-            candidates = np.nonzero(line <= 2.0 * BOUNDARY_MARGIN * max(length, 1e-300))
+            candidates = np.nonzero(_near_line(edge, px, py))
             if candidates[0].size:
                 cx = np.broadcast_to(px, shape)[candidates]
                 cy = np.broadcast_to(py, shape)[candidates]
-                near = distance_to_segment(cx, cy, x1, y1, x2, y2)
-                near_edge[candidates] |= near <= BOUNDARY_MARGIN
+                near_edge[candidates] |= _near_segment(edge, cx, cy)
         return inside & ~near_edge
 
     def grid_mask(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -129,23 +124,17 @@ class PolygonWorkspace:
         crossing_rows, crossing_prefixes = [], []
         start = self.vertices
         end = np.roll(self.vertices, -1, axis=0)
-        for (x1, y1), (x2, y2) in zip(start, end, strict=True):
-            crosses = (y1 > ys) != (y2 > ys)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                x_cross = x1 + (ys - y1) * (x2 - x1) / (y2 - y1)
+        for edge in zip(start[:, 0], start[:, 1], end[:, 0], end[:, 1], strict=True):
+            crosses, x_cross = _edge_crossing(edge, ys)
             crossing_rows.append(row_index[crosses])
             # Columns with xs < x_cross: [0, prefix).
             crossing_prefixes.append(np.searchsorted(xs, x_cross[crosses], side="left"))
-            length = np.hypot(x2 - x1, y2 - y1)
-            threshold = 2.0 * BOUNDARY_MARGIN * max(length, 1e-300)
-            rows, cols = self._line_candidates(xs, ys, (x1, y1, x2, y2), threshold)
+            rows, cols = self._line_candidates(xs, ys, edge, _line_threshold(edge))
             if rows.size:
                 px, py = xs[cols], ys[rows]
-                line = np.abs((px - x1) * (y2 - y1) - (py - y1) * (x2 - x1))
-                keep = line <= threshold
-                rows, cols, px, py = rows[keep], cols[keep], px[keep], py[keep]
-                near = distance_to_segment(px, py, x1, y1, x2, y2)
-                near_edge[rows, cols] |= near <= BOUNDARY_MARGIN
+                keep = _near_line(edge, px, py)
+                rows, cols = rows[keep], cols[keep]
+                near_edge[rows, cols] |= _near_segment(edge, px[keep], py[keep])
         inside = _parity_runs(
             np.concatenate(crossing_rows), np.concatenate(crossing_prefixes), height, width
         )
@@ -190,6 +179,36 @@ def distance_to_segment(px, py, x1, y1, x2, y2):
     length_sq = dx * dx + dy * dy
     t = np.clip(((px - x1) * dx + (py - y1) * dy) / length_sq, 0.0, 1.0)
     return np.hypot(px - (x1 + t * dx), py - (y1 + t * dy))
+
+
+# The per-edge expressions of PolygonWorkspace.contains_xy, which grid_mask evaluates at
+# fewer points: one copy, so that both give the same bits. edge: (x1, y1, x2, y2) [m].
+
+
+def _edge_crossing(edge, py):
+    """(crosses, x_cross): whether the edge crosses the row(s) py, and where (ray casting)."""
+    x1, y1, x2, y2 = edge
+    crosses = (y1 > py) != (y2 > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = x1 + (py - y1) * (x2 - x1) / (y2 - y1)
+    return crosses, x_cross
+
+
+def _line_threshold(edge) -> float:
+    """Bound on |cross product| below which a point may lie within the margin of the edge."""
+    x1, y1, x2, y2 = edge
+    return 2.0 * BOUNDARY_MARGIN * max(np.hypot(x2 - x1, y2 - y1), 1e-300)
+
+
+def _near_line(edge, px, py):
+    """Candidates for _near_segment: |cross product| with the edge's line <= the threshold."""
+    x1, y1, x2, y2 = edge
+    return np.abs((px - x1) * (y2 - y1) - (py - y1) * (x2 - x1)) <= _line_threshold(edge)
+
+
+def _near_segment(edge, px, py):
+    """Points within BOUNDARY_MARGIN of the edge segment."""
+    return distance_to_segment(px, py, *edge) <= BOUNDARY_MARGIN
 
 
 def _parity_runs(rows: np.ndarray, prefixes: np.ndarray, height: int, width: int) -> np.ndarray:
