@@ -82,7 +82,7 @@ def solve3_norm(A, row, r0, r1, r2):
     x0 = (m0 * r0 + (c * h - b * k) * r1 + (b * f - c * e) * r2) * inv
     x1 = (m3 * r0 + (a * k - c * g) * r1 + (c * d - a * f) * r2) * inv
     x2 = (m6 * r0 + (b * g - a * h) * r1 + (a * e - b * d) * r2) * inv
-    return x0, x1, x2, inverse_norm3(A, row, det)
+    return x0, x1, x2, inverse_norm3(A, row, inv)
 
 
 @jit_inline
@@ -95,6 +95,20 @@ def leg_direction(prm, i, x0, y0, sin_p, cos_p):
     dy = y0 + (sin_p * px + cos_p * py) - prm[P_BASE + 2 * i + 1]
     inverse = prm[P_MODE + i] / math.sqrt(dx * dx + dy * dy)
     return dy * inverse, dx * inverse
+
+
+@jit_inline
+def near_prediction(scale, x, y, p, px, py, pp, x0, y0, p0):
+    """Whether Newton's solution X stayed near its first-order prediction P (the nominal
+    assembly mode): pose_distance(X, P) <= 0.5 pose_distance(P, X0) + 1e-12. The two square
+    roots are taken only where bounds do not settle it (rare: X is O(|dq|^2) from P, P is
+    O(|dq|) from X0): |dx| + |dy| is at least the distance, max(|dx|, |dy|) at most."""
+    deviation_above = abs(x - px) + abs(y - py) + scale * abs(p - pp)
+    first_order_below = max(abs(px - x0), abs(py - y0)) + scale * abs(pp - p0)
+    if deviation_above <= 0.5 * first_order_below:
+        return True
+    deviation = pose_distance(scale, x, y, p, px, py, pp)
+    return deviation <= 0.5 * pose_distance(scale, px, py, pp, x0, y0, p0) + 1e-12
 
 
 @jit_inline
@@ -383,9 +397,7 @@ def corner_pose(prm, kinds, x0, y0, p0, trig_q, inverse_scales, scratch):
     for c in range(8):
         x, y, p = pose[c, 0], pose[c, 1], pose[c, 2]
         px, py, pp = start[c, 0], start[c, 1], start[c, 2]
-        first_order = pose_distance(scale, px, py, pp, x0, y0, p0)
-        deviation = pose_distance(scale, x, y, p, px, py, pp)
-        ok = converged[c] and deviation <= 0.5 * first_order + 1e-12
+        ok = converged[c] and near_prediction(scale, x, y, p, px, py, pp, x0, y0, p0)
         if not ok:  # large joint errors: follow the path from the nominal pose
             for k in range(3):
                 dq[k] = unit[c, k] * prm[P_EPS + k]

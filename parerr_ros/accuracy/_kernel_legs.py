@@ -78,7 +78,12 @@ if AVAILABLE:
     #: loop over poses. With it, every array an inlined helper takes (F, A, B and the
     #: scratch rows) is counted in and out per call with atomic operations: 26-40 % of the
     #: kernel's time (perf). Such functions allocate nothing: their callers pass scratch.
-    jit_plain = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+    #: FMA contraction (``fastmath={"contract"}``, nothing else of fastmath): a * b + c in
+    #: one rounding instead of two, which is why this kernel's results differ from the numpy
+    #: backend's at rounding level (within Newton's 1e-15 tolerance; tested at 1e-9).
+    jit_plain = numba.njit(
+        cache=True, nogil=True, error_model="numpy", _nrt=False, fastmath={"contract"}
+    )
 else:  # pragma: no cover
 
     def jit(function):
@@ -252,8 +257,8 @@ def step_done(prm, A, row, s0, s1, s2, inverse_norm):
 
 
 @jit_inline
-def inverse_norm3(A, row, det):
-    """||A^-1||_inf from A (row-major 9, at [9 row, 9 row + 9)) and det A."""
+def inverse_norm3(A, row, inverse_det):
+    """||A^-1||_inf from A (row-major 9, at [9 row, 9 row + 9)) and 1 / det A."""
     o = 9 * row
     a, b, c = A[o], A[o + 1], A[o + 2]
     d, e, f = A[o + 3], A[o + 4], A[o + 5]
@@ -261,7 +266,7 @@ def inverse_norm3(A, row, det):
     row0 = abs(e * k - f * h) + abs(c * h - b * k) + abs(b * f - c * e)
     row1 = abs(f * g - d * k) + abs(a * k - c * g) + abs(c * d - a * f)
     row2 = abs(d * h - e * g) + abs(b * g - a * h) + abs(a * e - b * d)
-    return max(row0, row1, row2) / abs(det)
+    return max(row0, row1, row2) * abs(inverse_det)
 
 
 @jit_inline
@@ -325,7 +330,7 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
         steps += 1
         # Stop when the step or the bound on the next one is below the tolerance; a
         # non-finite pose stays non-finite (not converged, as in the numpy loop).
-        done = step_done(prm, A, 0, s0, s1, s2, inverse_norm3(A, 0, det3(A))) != 0
+        done = step_done(prm, A, 0, s0, s1, s2, inverse_norm3(A, 0, 1.0 / det3(A))) != 0
         done = done or not finite3(x, y, p)
     tol = prm[P_RESTOL]
     converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol
