@@ -145,6 +145,13 @@ def sincos_near(theta, theta0, sin0, cos0):
     d = theta - theta0
     if not abs(d) <= SERIES_LIMIT:
         return math.sin(theta), math.cos(theta)
+    return sincos_series(d, sin0, cos0)
+
+
+@jit_inline
+def sincos_series(d, sin0, cos0):
+    """(sin, cos) of theta0 + d from sin0, cos0 by the series of :func:`sincos_near` (valid
+    for |d| <= SERIES_LIMIT; branch-free, so that loops over lanes vectorize)."""
     d2 = d * d
     sin_d = d + d * d2 * (_S3 + d2 * (_S5 + d2 * _S7))
     cos_d = 1.0 + d2 * (-0.5 + d2 * (_C4 + d2 * (_C6 + d2 * _C8)))
@@ -181,6 +188,27 @@ def inverse_leg(kind, prm, i, cx, cy):
 
 
 @jit_inline
+def leg_closure(kind, prm, i, dx, dy, qi, sin_q, cos_q):
+    """Leg i's closure equation (kinematics.py) from the offset (dx, dy) of its platform
+    attachment point from its base joint: (F_i, g_i = (dF_i/dx, dF_i/dy), dF_i/dq_i); sin q,
+    cos q are used by the legs whose actuated joint is a revolute."""
+    if kind == RPR0:
+        return dx * sin_q - dy * cos_q, sin_q, -cos_q, dx * cos_q + dy * sin_q
+    if kind == RPR1:
+        return 0.5 * (dx**2 + dy**2 - qi**2), dx, dy, -qi
+    if kind == PRR:
+        ux, uy = prm[P_GUIDE + 2 * i], prm[P_GUIDE + 2 * i + 1]
+        rx = dx - qi * ux
+        ry = dy - qi * uy
+        return 0.5 * (rx**2 + ry**2 - prm[P_LINK + i] ** 2), rx, ry, -(rx * ux + ry * uy)
+    l1 = prm[P_L1 + i]
+    rx = dx - l1 * cos_q
+    ry = dy - l1 * sin_q
+    fq = -(rx * (l1 * -sin_q) + ry * (l1 * cos_q))
+    return 0.5 * (rx**2 + ry**2 - prm[P_L2 + i] ** 2), rx, ry, fq
+
+
+@jit_inline
 def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, row):
     """F(X, q), A = dF/dX (row-major 9) and diag B = dF/dq at one pose (kinematics.py);
     the pose is (x, y) and the sine and cosine of its angle.
@@ -195,32 +223,21 @@ def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, row):
         ly = sin_p * px + cos_p * py
         dx = x + lx - prm[P_BASE + 2 * i]
         dy = y + ly - prm[P_BASE + 2 * i + 1]
-        kind = kinds[i]
         j = 3 * row + i
-        qi = q[j]
-        if kind == RPR0:
-            s, c = sq[j], cq[j]
-            f, gx, gy, fq = dx * s - dy * c, s, -c, dx * c + dy * s
-        elif kind == RPR1:
-            f, gx, gy, fq = 0.5 * (dx**2 + dy**2 - qi**2), dx, dy, -qi
-        elif kind == PRR:
-            ux, uy = prm[P_GUIDE + 2 * i], prm[P_GUIDE + 2 * i + 1]
-            rx = dx - qi * ux
-            ry = dy - qi * uy
-            f = 0.5 * (rx**2 + ry**2 - prm[P_LINK + i] ** 2)
-            gx, gy, fq = rx, ry, -(rx * ux + ry * uy)
-        else:
-            l1 = prm[P_L1 + i]
-            rx = dx - l1 * cq[j]
-            ry = dy - l1 * sq[j]
-            f = 0.5 * (rx**2 + ry**2 - prm[P_L2 + i] ** 2)
-            gx, gy, fq = rx, ry, -(rx * (l1 * -sq[j]) + ry * (l1 * cq[j]))
+        f, gx, gy, fq = leg_closure(kinds[i], prm, i, dx, dy, q[j], sq[j], cq[j])
         F[j] = f
         a = 9 * row + 3 * i
         A[a] = gx
         A[a + 1] = gy
         A[a + 2] = lx * gy - ly * gx
         B[j] = fq
+
+
+@jit_inline
+def matrix(A, row):
+    """The row-major 3x3 matrix at [9 row, 9 row + 9) of a flat array, as a tuple of 9."""
+    o = 9 * row
+    return (A[o], A[o + 1], A[o + 2], A[o + 3], A[o + 4], A[o + 5], A[o + 6], A[o + 7], A[o + 8])
 
 
 #: How a Newton iteration ended (:func:`step_done`).
@@ -231,17 +248,14 @@ next_step_bound = jit_inline(newton_next_step_bound)
 
 
 @jit_inline
-def step_done(prm, A, row, s0, s1, s2, inverse_norm):
-    """kinematics.newton_step_done for one step s computed at A (at [9 row, 9 row + 9)): 0
+def step_done(prm, A, s0, s1, s2, inverse_norm):
+    """kinematics.newton_step_done for one step s computed at A (a tuple of 9, row-major): 0
     (go on), STEP_SMALL (the step is below the tolerance: A is within it of the solution's)
     or STEP_BOUNDED (the bound on the next step is)."""
     scale = prm[P_SCALE]
     if max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE:
         return STEP_SMALL
-    a = 9 * row
-    wrench_norm = max(
-        abs(A[a]) + abs(A[a + 1]), abs(A[a + 3]) + abs(A[a + 4]), abs(A[a + 6]) + abs(A[a + 7])
-    )
+    wrench_norm = max(abs(A[0]) + abs(A[1]), abs(A[3]) + abs(A[4]), abs(A[6]) + abs(A[7]))
     next_step, contraction = next_step_bound(
         abs(s0) + abs(s1),
         abs(s2),
@@ -257,12 +271,9 @@ def step_done(prm, A, row, s0, s1, s2, inverse_norm):
 
 
 @jit_inline
-def inverse_norm3(A, row, inverse_det):
-    """||A^-1||_inf from A (row-major 9, at [9 row, 9 row + 9)) and 1 / det A."""
-    o = 9 * row
-    a, b, c = A[o], A[o + 1], A[o + 2]
-    d, e, f = A[o + 3], A[o + 4], A[o + 5]
-    g, h, k = A[o + 6], A[o + 7], A[o + 8]
+def inverse_norm3(A, inverse_det):
+    """||A^-1||_inf from A (a tuple of 9, row-major) and 1 / det A."""
+    a, b, c, d, e, f, g, h, k = A
     row0 = abs(e * k - f * h) + abs(c * h - b * k) + abs(b * f - c * e)
     row1 = abs(f * g - d * k) + abs(a * k - c * g) + abs(c * d - a * f)
     row2 = abs(d * h - e * g) + abs(b * g - a * h) + abs(a * e - b * d)
@@ -330,7 +341,8 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
         steps += 1
         # Stop when the step or the bound on the next one is below the tolerance; a
         # non-finite pose stays non-finite (not converged, as in the numpy loop).
-        done = step_done(prm, A, 0, s0, s1, s2, inverse_norm3(A, 0, 1.0 / det3(A))) != 0
+        values = matrix(A, 0)
+        done = step_done(prm, values, s0, s1, s2, inverse_norm3(values, 1.0 / det3(A))) != 0
         done = done or not finite3(x, y, p)
     tol = prm[P_RESTOL]
     converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol
