@@ -1,6 +1,7 @@
 """The fast paths against the numpy reference: compiled kernel (numba) vs numpy, threads,
 the single-pose evaluator, the PARERR_NO_NUMBA switch and the compacting Newton loop."""
 
+import dataclasses
 import json
 import math
 import os
@@ -186,16 +187,36 @@ def test_compiled_matches_numpy_on_every_leg_kind(which, method):
 
 
 @needs_numba
-def test_compiled_matches_numpy_outside_the_workspace(paper_design):
+@pytest.mark.parametrize("method", ["auto", "corners"])
+def test_compiled_matches_numpy_outside_the_workspace(paper_design, method):
     """Unreachable, invalid, joint-limit and singular poses get the same statuses and details
-    (up to the non-convergence case of _assert_same)."""
+    (up to the non-convergence case of _assert_same); in the corner kernel they share blocks
+    of lanes with poses that are analysed."""
     poses = _grid_poses(paper_design, 0.3, 0.005, stretch=1.1)
     poses[::97, 0] = np.nan
     poses[5::101, 2] = np.inf
-    fast = local_max_errors_compiled(paper_design, poses, "auto", 21)
-    reference = local_max_errors_numpy(paper_design, poses, "auto", 21)
+    fast = local_max_errors_compiled(paper_design, poses, method, 21)
+    reference = local_max_errors_numpy(paper_design, poses, method, 21)
     assert len(set(reference.status.tolist())) >= 3
     _assert_same(paper_design, fast, reference, poses, strict=False)
+
+
+@needs_numba
+@pytest.mark.parametrize("scale", [30.0, 100.0])
+def test_compiled_corners_match_numpy_with_large_joint_errors(paper_design, scale):
+    """Joint errors 30 and 100x the paper's: corner angles leave the range of the corner
+    kernel's sine series in its lanes (3-RPR: 62 % and 91 % of the first phase's lanes, 3-PRR:
+    0 and 29 %, counted in a scratch copy), so its scalar fallbacks run (Newton with libm
+    trigonometry, then the path from the nominal pose), and some 3-RPR boxes reach a
+    singularity. (At 300x, 1.5 % of the 3-RPR poses are SINGULAR in one backend and
+    NO_CONVERGENCE in the other, the known case of _assert_same, with the previous kernel
+    too.)"""
+    design = dataclasses.replace(paper_design, eps=paper_design.eps * scale)
+    poses = _grid_poses(design, 0.0, 0.01)
+    fast = local_max_errors_compiled(design, poses, "corners", 21)
+    reference = local_max_errors_numpy(design, poses, "corners", 21)
+    assert (reference.status == Status.OK).sum() > 0.5 * len(poses)
+    _assert_same(design, fast, reference, poses, strict=False)
 
 
 @needs_numba
