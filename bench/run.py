@@ -234,14 +234,16 @@ def kernel_bounds(name: str, design, poses: np.ndarray, rate: float, threads: in
     which = "built ahead of time" if _kernel_ahead.corner_poses() is not None else "JIT"
     report(
         "bound",
-        f"{name}: corner kernel ({which}) bound by its arithmetic (a flat profile over the "
-        f"closure equations, 3x3 solves and singularity measures; no reference counting in "
-        f"its loop): {steps:.2f} Newton steps per corner solve (1 is the floor: one step, "
-        f"whose bound shows the next one below 1e-15; then one closure evaluation at the "
-        f"solution for the singularity checks), 8 solves per pose, {per_pose_ns:.0f} ns per "
-        f"pose on 1 thread; {threads} threads give "
-        f"{rate * one / len(poses):.2f}x of 1 thread (machine shared, {cores} cores); "
-        f"memory traffic {traffic:.0f} MB/s, far below the memory bandwidth",
+        f"{name}: corner kernel ({which}) bound by its arithmetic: Newton at the corners in "
+        f"vectorized lanes (16 poses x 4 corners per phase, 4 lanes per AVX2 instruction), "
+        f"{steps:.2f} Newton steps per corner solve (1 is the floor: one step, whose bound "
+        f"shows the next one below 1e-15; then one closure evaluation at the solution for the "
+        f"singularity checks), 8 solves per pose; the per-pose stages around them in scalar "
+        f"code (inverse kinematics, with libm's atan2 for revolute actuators, nominal "
+        f"Jacobian and measures, reductions over the corners); {per_pose_ns:.0f} ns per pose "
+        f"on 1 thread; {threads} threads give {rate * one / len(poses):.2f}x of 1 thread "
+        f"(machine shared, {cores} cores); memory traffic {traffic:.0f} MB/s, far below the "
+        f"memory bandwidth",
     )
 
 

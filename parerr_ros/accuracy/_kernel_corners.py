@@ -5,11 +5,16 @@ with method ``corners``, from the same stages (inverse kinematics and joint limi
 the 8 corners, the singularity and convergence checks), but keeps nothing per corner beyond
 the running maxima: no stored corner poses, A and B matrices, wrench lines or corner
 Jacobians, and no section III conditions (they only choose between corners and edges; their
-columns stay 0 / NaN, as in the numpy backend). Newton starts from X0 + J dq at corners 0-3
-and from the opposite corner's solution at corners 4-7; the singularity measures are taken
-squared. Its answers equal the analysis kernel's to Newton's tolerance (1e-15), not to the
-bit. Scratch is allocated once per block by :func:`corner_poses`, and the per-pose work is
-inlined into the loop of :func:`corner_block`, which runs without reference counting.
+columns stay 0 / NaN, as in the numpy backend).
+
+It works on blocks of BLOCK_POSES poses: :func:`corner_prelude` per pose (scalar), then the
+corner solves of the whole block as lanes (see "lanes" below: loops the compiler vectorizes),
+then :func:`corner_tail` per pose. Newton starts from X0 + J dq at corners 0-3 and from the
+opposite corner's solution at corners 4-7; the singularity measures are taken squared. Its
+answers equal the analysis kernel's to Newton's tolerance (1e-15), not to the bit, and do not
+depend on how poses are split into blocks or calls. Scratch is allocated once per call by
+:func:`corner_poses`; :func:`corner_block`, into which the rest is inlined, runs without
+reference counting.
 """
 
 from __future__ import annotations
@@ -99,9 +104,9 @@ def leg_direction(prm, i, x0, y0, sin_p, cos_p):
 @jit_inline
 def near_prediction(scale, x, y, p, px, py, pp, x0, y0, p0):
     """Whether Newton's solution X stayed near its first-order prediction P (the nominal
-    assembly mode): pose_distance(X, P) <= 0.5 pose_distance(P, X0) + 1e-12. The two square
-    roots are taken only where bounds do not settle it (rare: X is O(|dq|^2) from P, P is
-    O(|dq|) from X0): |dx| + |dy| is at least the distance, max(|dx|, |dy|) at most."""
+    assembly mode): pose_distance(X, P) <= 0.5 pose_distance(P, X0) + 1e-12, settled by
+    bounds without square roots but where they do not decide it (rare: X is O(|dq|^2) from
+    P, P is O(|dq|) from X0): |dx| + |dy| is at least the distance, max(|dx|, |dy|) at most."""
     deviation_above = abs(x - px) + abs(y - py) + scale * abs(p - pp)
     first_order_below = max(abs(px - x0), abs(py - y0)) + scale * abs(pp - p0)
     if deviation_above <= 0.5 * first_order_below:
