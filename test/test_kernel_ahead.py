@@ -90,3 +90,34 @@ def test_a_corners_map_process_does_not_import_numba(tmp_path):
     assert output.stdout.split()[-2:] == ["0", "False"], output.stdout + output.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["n_poses"] > 1000 and summary["method"] == "corners"
+
+
+_KERNEL_OUTPUT = """
+import sys
+import numpy as np
+sys.path.insert(0, "test")
+from test_kernel_ahead import _grid_poses, _run
+from parerr_ros.accuracy import load_design
+from parerr_ros.accuracy._compiled_backend import _jit
+design = load_design("paper-3prr")
+fout, iout, stats = _run(_jit().corner_poses, design, _grid_poses(design, 0.0, 0.004, 1.15))
+np.savez(sys.argv[1], fout=fout, iout=iout, stats=stats)
+"""
+
+
+@pytest.mark.skipif(not compiled_available(), reason="numba missing or disabled")
+def test_a_freshly_compiled_kernel_gives_the_bits_of_the_cached_one(tmp_path):
+    """The JIT corner kernel compiled in a process and the same kernel loaded from numba's
+    cache by the next one give the same bits. (They did not with FMA contraction: whether
+    LLVM fuses a * b + c differed between the code a process compiled for itself and the
+    object code numba caches, so results depended on which process compiled the kernel.)"""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    outputs = []
+    for run in ("compiled", "cached"):
+        path = tmp_path / f"{run}.npz"
+        subprocess.run(
+            [sys.executable, "-c", _KERNEL_OUTPUT, str(path)], check=True, cwd=ROOT, env=env
+        )
+        outputs.append(np.load(path))
+    for name in ("fout", "iout", "stats"):
+        np.testing.assert_array_equal(outputs[0][name], outputs[1][name])

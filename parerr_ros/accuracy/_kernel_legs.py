@@ -78,12 +78,10 @@ if AVAILABLE:
     #: loop over poses. With it, every array an inlined helper takes (F, A, B and the
     #: scratch rows) is counted in and out per call with atomic operations: 26-40 % of the
     #: kernel's time (perf). Such functions allocate nothing: their callers pass scratch.
-    #: FMA contraction (``fastmath={"contract"}``, nothing else of fastmath): a * b + c in
-    #: one rounding instead of two, which is why this kernel's results differ from the numpy
-    #: backend's at rounding level (within Newton's 1e-15 tolerance; tested at 1e-9).
-    jit_plain = numba.njit(
-        cache=True, nogil=True, error_model="numpy", _nrt=False, fastmath={"contract"}
-    )
+    #: No FMA contraction (``fastmath={"contract"}``): 5-10 % faster, but whether LLVM fuses
+    #: a * b + c depends on the code generation path, and a freshly compiled kernel then
+    #: gave other bits than the same kernel loaded from numba's cache or built ahead of time.
+    jit_plain = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 else:  # pragma: no cover
 
     def jit(function):
