@@ -165,6 +165,21 @@ def squared_measures(A, B, inv_t1_0, inv_t1_1, inv_t1_2):
     )
 
 
+@jit_inline
+def squared_summary(det, t2_squared, u0, u1, u2, s0, s1, s2, signs):
+    """One corner's part of the minima and sign checks, from :func:`squared_measures`:
+    (squared Type 2 measure, smallest squared Type 1 measure of the legs (NaN: all NaN),
+    Type 2 sign flip, Type 1 sign flip) against the nominal pose's signs (4,) of the Type 2
+    and Type 1 measures (NaN compares unequal, as np.sign(NaN) != s)."""
+    smallest = math.inf
+    smallest = smallest if math.isnan(s0) else min(smallest, s0)
+    smallest = smallest if math.isnan(s1) else min(smallest, s1)
+    smallest = smallest if math.isnan(s2) else min(smallest, s2)
+    some = not (math.isnan(s0) & math.isnan(s1) & math.isnan(s2))
+    flip1 = (sign(u0) != signs[1]) | (sign(u1) != signs[2]) | (sign(u2) != signs[3])
+    return t2_squared, smallest if some else math.nan, sign(det) != signs[0], flip1
+
+
 # ------------------------------------------------------------------ lanes
 # The Newton solves of a block of BLOCK_POSES poses run as lanes: phase 0 solves corners 0-3
 # (lane j * BLOCK_POSES + n is corner j of pose n), phase 1 corners 7-4 (lane j: corner 7 - j,
@@ -417,7 +432,7 @@ def lane_fallback(prm, kinds, W, base, joints, fallback):
 @jit_inline
 def opposite_starts(W, lanes):
     """Phase 1's iterates: corner 7 - c (dq -> -dq) from X_c - 2 J dq_c where corner c
-    converged, since X(dq) + X(-dq) = 2 X0 + O(|dq|^3): off by O(|dq|^3) instead of O(|dq|^2)
+    converged, since X(dq) - X(-dq) = 2 J dq + O(|dq|^3): off by O(|dq|^3) instead of O(|dq|^2)
     (3-RPR: 1.53 Newton steps per corner solve from the first-order start alone); else from
     its first-order prediction."""
     for lane in range(lanes):
@@ -434,16 +449,12 @@ def opposite_starts(W, lanes):
 
 
 @jit_inline
-def lane_results(prm, W, base, lanes):
+def lane_results(prm, W, base, lanes, inverse_scales):
     """Per lane of a phase, what the maxima and singularity checks of :func:`corner_tail`
     need: the assembly-mode check, the squared position error and the squared singularity
-    measures with their sign flips (:func:`squared_measures`)."""
+    measures with their sign flips (:func:`squared_summary`)."""
     scale = prm[P_SCALE]
-    inv_t1_0, inv_t1_1, inv_t1_2 = (
-        1.0 / prm[P_T1SCALE],
-        1.0 / prm[P_T1SCALE + 1],
-        1.0 / prm[P_T1SCALE + 2],
-    )
+    _, inv_t1_0, inv_t1_1, inv_t1_2 = inverse_scales
     for lane in range(lanes):
         x = W[(base + L_X) * LANES + lane]
         y = W[(base + L_Y) * LANES + lane]
@@ -472,23 +483,22 @@ def lane_results(prm, W, base, lanes):
             inv_t1_1,
             inv_t1_2,
         )
-        W[(base + L_USABLE) * LANES + lane] = 1.0 if usable else 0.0
-        W[(base + L_TYPE2) * LANES + lane] = t2_squared
-        smallest = math.inf
-        smallest = smallest if math.isnan(s0) else min(smallest, s0)
-        smallest = smallest if math.isnan(s1) else min(smallest, s1)
-        smallest = smallest if math.isnan(s2) else min(smallest, s2)
-        some = not (math.isnan(s0) & math.isnan(s1) & math.isnan(s2))
-        W[(base + L_TYPE1) * LANES + lane] = smallest if some else math.nan
         signs = L_SIGNS * LANES + lane
-        # NaN compares unequal, as np.sign(NaN) != s.
-        flip2 = sign(det) != W[signs]
-        W[(base + L_TYPE2_FLIP) * LANES + lane] = 1.0 if flip2 else 0.0
-        flip1 = (
-            (sign(u0) != W[signs + LANES])
-            | (sign(u1) != W[signs + 2 * LANES])
-            | (sign(u2) != W[signs + 3 * LANES])
+        type2, type1, flip2, flip1 = squared_summary(
+            det,
+            t2_squared,
+            u0,
+            u1,
+            u2,
+            s0,
+            s1,
+            s2,
+            (W[signs], W[signs + LANES], W[signs + 2 * LANES], W[signs + 3 * LANES]),
         )
+        W[(base + L_USABLE) * LANES + lane] = 1.0 if usable else 0.0
+        W[(base + L_TYPE2) * LANES + lane] = type2
+        W[(base + L_TYPE1) * LANES + lane] = type1
+        W[(base + L_TYPE2_FLIP) * LANES + lane] = 1.0 if flip2 else 0.0
         W[(base + L_TYPE1_FLIP) * LANES + lane] = 1.0 if flip1 else 0.0
 
 
@@ -544,14 +554,14 @@ def corner_block(prm, kinds, poses, fout, iout, stats, scratch):
             )
             if not valid:
                 nominal[N_SHARED + L_VALID - L_X0, n] = 0.0
-        lane_starts(prm, W, nominal, poses_in_block)
+        lane_starts(prm, W, nominal, unit, poses_in_block)
         lane_newton(prm, kinds, W, 0, lanes)
         steps_total += lane_fallback(prm, kinds, W, 0, scratch[3], scratch[2])
         opposite_starts(W, lanes)
         lane_newton(prm, kinds, W, PHASE_ROWS, lanes)
         steps_total += lane_fallback(prm, kinds, W, PHASE_ROWS, scratch[3], scratch[2])
-        lane_results(prm, W, 0, lanes)
-        lane_results(prm, W, PHASE_ROWS, lanes)
+        lane_results(prm, W, 0, lanes, inverse_scales)
+        lane_results(prm, W, PHASE_ROWS, lanes, inverse_scales)
         for lane in range(LANES):
             if W[L_VALID * LANES + lane] != 0.0:
                 steps_total += int(W[L_STEPS * LANES + lane])
@@ -625,7 +635,7 @@ def corner_prelude(prm, kinds, poses, fout, iout, index, n, trig_q, inverse_scal
 
 
 @jit_inline
-def lane_starts(prm, W, nominal, poses_in_block):
+def lane_starts(prm, W, nominal, unit, poses_in_block):
     """The lanes of the block's poses from their ``nominal`` rows (:func:`corner_prelude`):
     the pose's shared rows, each corner's joints q0 + dq (with their sines and cosines) and
     first-order prediction X0 + J dq, and phase 0's iterates (the predictions).
@@ -633,13 +643,14 @@ def lane_starts(prm, W, nominal, poses_in_block):
     for base in (0, PHASE_ROWS):
         for j in range(4):
             c = j if base == 0 else 7 - j
-            d0 = (1.0 if c & 4 else -1.0) * prm[P_EPS]
-            d1 = (1.0 if c & 2 else -1.0) * prm[P_EPS + 1]
-            d2 = (1.0 if c & 1 else -1.0) * prm[P_EPS + 2]
+            d0 = unit[c, 0] * prm[P_EPS]
+            d1 = unit[c, 1] * prm[P_EPS + 1]
+            d2 = unit[c, 2] * prm[P_EPS + 2]
+            # Rows of sin, cos of q0 - eps (unit -1) or q0 + eps (unit +1), per joint.
             sides = (
-                N_TRIG + 2 * ((c >> 2) & 1),
-                N_TRIG + 4 + 2 * ((c >> 1) & 1),
-                N_TRIG + 8 + 2 * (c & 1),
+                N_TRIG + (2 if unit[c, 0] > 0.0 else 0),
+                N_TRIG + 4 + (2 if unit[c, 1] > 0.0 else 0),
+                N_TRIG + 8 + (2 if unit[c, 2] > 0.0 else 0),
             )
             first = j * BLOCK_POSES
             for n in range(poses_in_block):
@@ -680,12 +691,7 @@ def corner_tail(prm, kinds, fo, io, n, inverse_scales, scratch):
     t2n = nominal[N_TYPE2, n]
     t1n_0, t1n_1, t1n_2 = nominal[N_TYPE1, n], nominal[N_TYPE1 + 1, n], nominal[N_TYPE1 + 2, n]
     inv_scale, inv_t1_0, inv_t1_1, inv_t1_2 = inverse_scales
-    sign_t2n, sign_t1n_0, sign_t1n_1, sign_t1n_2 = (
-        sign(t2n),
-        sign(t1n_0),
-        sign(t1n_1),
-        sign(t1n_2),
-    )
+    signs = (sign(t2n), sign(t1n_0), sign(t1n_1), sign(t1n_2))
     steps = 0
     min_t2 = min_t2_squared = math.inf
     any_t2 = False
@@ -704,23 +710,14 @@ def corner_tail(prm, kinds, fo, io, n, inverse_scales, scratch):
             position = W[(base + L_POSITION) * LANES + lane]
             dp = W[(base + L_P) * LANES + lane] - p0
             usable = W[(base + L_USABLE) * LANES + lane] != 0.0
-            if usable:
-                t2_squared = W[(base + L_TYPE2) * LANES + lane]
-                if not math.isnan(t2_squared):
-                    any_t2 = True
-                    min_t2_squared = min(min_t2_squared, t2_squared)
-                t1_squared = W[(base + L_TYPE1) * LANES + lane]
-                if not math.isnan(t1_squared):
-                    any_t1 = True
-                    min_t1_squared = min(min_t1_squared, t1_squared)
-                type2_flip = type2_flip or W[(base + L_TYPE2_FLIP) * LANES + lane] != 0.0
-                type1_flip = type1_flip or W[(base + L_TYPE1_FLIP) * LANES + lane] != 0.0
-            else:
-                b = (base + L_B) * LANES + lane
-                A = lane_matrix(W, base, lane)
-                B = (W[b], W[b + LANES], W[b + 2 * LANES])
+            t2_squared = W[(base + L_TYPE2) * LANES + lane]
+            t1_squared = W[(base + L_TYPE1) * LANES + lane]
+            flip2 = W[(base + L_TYPE2_FLIP) * LANES + lane] != 0.0
+            flip1 = W[(base + L_TYPE1_FLIP) * LANES + lane] != 0.0
+            b = (base + L_B) * LANES + lane
+            A = lane_matrix(W, base, lane)
+            B = (W[b], W[b + LANES], W[b + 2 * LANES])
         else:  # large joint errors, or no convergence: follow the path from the nominal pose
-            usable = False
             for k in range(3):
                 q0[k], sq0[k], cq0[k] = (
                     nominal[N_Q0 + k, n],
@@ -736,43 +733,34 @@ def corner_tail(prm, kinds, fo, io, n, inverse_scales, scratch):
             B = (fallback[2][0], fallback[2][1], fallback[2][2])
             position = (x - x0) * (x - x0) + (y - y0) * (y - y0)
             dp = p - p0
-        if not usable:  # exact measures (the squared ones may underflow, or the path's)
-            usable, det, t2_squared, u0, u1, u2, s0, s1, s2 = squared_measures(
+            usable, det, t2, u0, u1, u2, s0, s1, s2 = squared_measures(
                 A, B, inv_t1_0, inv_t1_1, inv_t1_2
             )
-            if usable:
-                if not math.isnan(t2_squared):
-                    any_t2 = True
-                    min_t2_squared = min(min_t2_squared, t2_squared)
-                if sign(det) != sign_t2n:
-                    type2_flip = True
-                for u, squared, reference in (
-                    (u0, s0, sign_t1n_0),
-                    (u1, s1, sign_t1n_1),
-                    (u2, s2, sign_t1n_2),
-                ):
-                    if not math.isnan(squared):
-                        any_t1 = True
-                        min_t1_squared = min(min_t1_squared, squared)
-                    if sign(u) != reference:
-                        type1_flip = True
-            else:
-                t2, t1_0, t1_1, t1_2 = measures(A, B, inv_scale, inv_t1_0, inv_t1_1, inv_t1_2)
-                if not math.isnan(t2):
-                    any_t2 = True
-                    min_t2 = min(min_t2, abs(t2))
-                if sign(t2) != sign_t2n:
-                    type2_flip = True
-                for t1, reference in (
-                    (t1_0, sign_t1n_0),
-                    (t1_1, sign_t1n_1),
-                    (t1_2, sign_t1n_2),
-                ):
-                    if not math.isnan(t1):
-                        any_t1 = True
-                        min_t1 = min(min_t1, abs(t1))
-                    if sign(t1) != reference:
-                        type1_flip = True
+            t2_squared, t1_squared, flip2, flip1 = squared_summary(
+                det, t2, u0, u1, u2, s0, s1, s2, signs
+            )
+        if usable:
+            if not math.isnan(t2_squared):
+                any_t2 = True
+                min_t2_squared = min(min_t2_squared, t2_squared)
+            if not math.isnan(t1_squared):
+                any_t1 = True
+                min_t1_squared = min(min_t1_squared, t1_squared)
+            type2_flip = type2_flip or flip2
+            type1_flip = type1_flip or flip1
+        else:  # exact measures: the squared ones would underflow or overflow
+            t2, t1_0, t1_1, t1_2 = measures(A, B, inv_scale, inv_t1_0, inv_t1_1, inv_t1_2)
+            if not math.isnan(t2):
+                any_t2 = True
+                min_t2 = min(min_t2, abs(t2))
+            if sign(t2) != signs[0]:
+                type2_flip = True
+            for t1, reference in ((t1_0, signs[1]), (t1_1, signs[2]), (t1_2, signs[3])):
+                if not math.isnan(t1):
+                    any_t1 = True
+                    min_t1 = min(min_t1, abs(t1))
+                if sign(t1) != reference:
+                    type1_flip = True
         orientation = orientation_error(dp)
         if position > best_pos:
             best_pos, best_pos_at = position, c
