@@ -9,10 +9,15 @@ from __future__ import annotations
 import sys
 
 
+def interrupted_during_start_up() -> int:
+    """Exit status 130 (SIGINT) with one line instead of a traceback."""
+    print("parerr_node: interrupted during start-up", file=sys.stderr)
+    return 130
+
+
 def run() -> int:
     try:
         from .node import main
     except KeyboardInterrupt:
-        print("parerr_node: interrupted during start-up", file=sys.stderr)
-        return 130
+        return interrupted_during_start_up()
     return main()

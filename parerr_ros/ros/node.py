@@ -38,7 +38,7 @@ from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 
 from ..accuracy import SinglePoseEvaluator, builtin_robots
-from . import conversions, services
+from . import conversions, entry, services
 from .diagnostics import DiagnosticsState
 from .parameters import ConfigError, declare_parameters, read_settings
 from .pose_stream import PoseStream
@@ -295,10 +295,10 @@ class AccuracyNode(Node):
 
 
 def interrupted_during_start_up() -> int:
-    """Exit status 130 (SIGINT) with one line instead of a traceback."""
-    print("parerr_node: interrupted during start-up", file=sys.stderr)
+    """:func:`.entry.interrupted_during_start_up`, after shutting rclpy down."""
+    status = entry.interrupted_during_start_up()
     rclpy.try_shutdown()
-    return 130
+    return status
 
 
 def main(args: list[str] | None = None) -> int:
