@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import tempfile
 from pathlib import Path
 
 from ..accuracy import Status, units
@@ -100,3 +103,41 @@ def format_map_summary(summary: dict) -> str:
             f"for orientation at {edges['orientation']} poses"
         )
     return "\n".join(lines)
+
+
+class OutputExistsError(ValueError):
+    """A command would overwrite a user's file; raised before anything is computed or written."""
+
+
+def check_new_outputs(paths, force: bool) -> None:
+    """Refuse (``OutputExistsError``, naming the files) when any of ``paths`` exists and
+    ``force`` is not set; called before the work, so a refusal costs the user nothing."""
+    existing = [str(path) for path in paths if Path(path).exists()]
+    if existing and not force:
+        raise OutputExistsError(
+            f"would overwrite {', '.join(existing)}: choose another path or pass --force"
+        )
+
+
+@contextlib.contextmanager
+def new_output(path: Path, force: bool = False):
+    """Write a file completely or not at all: yields a temporary path beside ``path``; on
+    success it is moved into place (refused if ``path`` appeared meanwhile and ``force`` is
+    not set), on any failure it is removed, so no partial output is left behind."""
+    path = Path(path)
+    check_new_outputs([path], force)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.close(handle)
+    temporary = Path(temporary)
+    try:
+        yield temporary
+        if force:
+            os.replace(temporary, path)
+        else:
+            try:
+                os.link(temporary, path)  # atomic, and fails if the name exists
+            except FileExistsError:
+                raise OutputExistsError(f"would overwrite {path}: pass --force") from None
+    finally:
+        temporary.unlink(missing_ok=True)
