@@ -1,24 +1,42 @@
-"""``parerr replay`` and ``parerr log-info``: read, republish and verify the node's MCAP logs.
+"""``parerr replay``, ``log-info`` and ``log-recover``: read, republish, verify and recover logs.
 
 ROS and MCAP modules are imported inside the commands, so the offline commands start fast.
+
+Damaged and hostile files: a file that is not MCAP, or holds a record or a chunk whose
+decompressed content is over 128 MiB (``parerr_ros.logs.MAX_RECORD_BYTES``), is refused with
+one line and exit 2 before anything large is read. Damaged chunks are skipped and counted; a
+command that could not use the whole log says so and exits 1 (``log-info``, ``log-recover``,
+``replay --verify``). An unclosed log (writer killed) whose only loss is its unfinished last
+record is the documented case of ``log-recover``: reported, exit 0.
 """
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 
 POSE_TYPE_NAMES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/Pose2D")
 POSE_ERROR_TYPE = "parerr_msgs/msg/PoseError"
+LIMIT_TEXT = (
+    "A file that is not MCAP, or holds a record or a chunk that decompresses to more than "
+    "128 MiB, is refused (exit 2); damaged chunks are skipped, counted and reported (exit 1)."
+)
 
 
 def add_commands(commands) -> dict:
     """Add replay and log-info to the ``parerr`` sub-parsers."""
     replay = commands.add_parser(
-        "replay", help="republish the commanded poses of an MCAP log, or --verify them"
+        "replay",
+        help="republish the commanded poses of an MCAP log, or --verify them",
+        description="Republish the commanded poses of a log, or (--verify) recompute each "
+        "with the design stored in the log and compare it with the logged PoseError, paired "
+        "by header stamp and frame. Exit 1 when a pose differs or a message could not be "
+        "checked (damaged chunk, undecodable message, pose without answer). " + LIMIT_TEXT,
     )
     replay.add_argument("log", type=Path, help="MCAP log written by the node (mcap_path)")
     replay.add_argument(
@@ -38,7 +56,8 @@ def add_commands(commands) -> dict:
         "(no ROS graph needed)",
     )
     replay.add_argument(
-        "--robot", help="design to verify against (default: the one recorded in the log)"
+        "--robot",
+        help="design to verify against (default: the design YAML text stored in the log)",
     )
     replay.add_argument(
         "--method", help="method to verify with (default: the one recorded in the log)"
@@ -51,7 +70,10 @@ def add_commands(commands) -> dict:
     )
 
     info = commands.add_parser(
-        "log-info", help="topics, types, counts and time span of an MCAP log"
+        "log-info",
+        help="topics, types, counts and time span of an MCAP log",
+        description="Topics, types, counts, time span and the recorded design of a log. "
+        + LIMIT_TEXT,
     )
     info.add_argument("log", type=Path)
     info.add_argument("--json", action="store_true", help="print JSON")
@@ -61,10 +83,14 @@ def add_commands(commands) -> dict:
         description="Copy every complete message of BROKEN.mcap (a log cut short by SIGKILL, a "
         "crash or a full disk) into FIXED.mcap with a summary and footer, so that ros2 bag, "
         "Foxglove, rosbags and mcap-ros2-support open it. Times, sequence numbers, schemas "
-        "and QoS metadata are kept byte for byte.",
+        "and QoS metadata and the design record are kept byte for byte. Damaged chunks are "
+        "skipped and every intact chunk after them is kept; what was lost is counted, and the "
+        "exit status is 1 when anything inside the file was lost. FIXED.mcap is written "
+        "completely or not at all. " + LIMIT_TEXT,
     )
     recover.add_argument("log", type=Path, metavar="BROKEN.mcap", help="log to recover")
     recover.add_argument("fixed", type=Path, metavar="FIXED.mcap", help="new file to write")
+    recover.add_argument("--force", action="store_true", help="replace FIXED.mcap if it exists")
     return {"replay": cmd_replay, "log-info": cmd_log_info, "log-recover": cmd_log_recover}
 
 
@@ -101,7 +127,7 @@ def _republish(args, info: dict, topic: str) -> int:
     import rclpy
     from geometry_msgs.msg import Pose2D, PoseStamped
 
-    from ..logs import iter_messages
+    from ..logs import LogScan, iter_messages
 
     pose_type = next(t["type"] for t in info["topics"] if t["topic"] == topic)
     message_class = PoseStamped if pose_type.endswith("PoseStamped") else Pose2D
@@ -125,7 +151,11 @@ def _republish(args, info: dict, topic: str) -> int:
             )
         started = time.monotonic()
         first_ns = None
-        for _, _, log_time_ns, _, message in iter_messages(args.log, topics=[topic]):
+        scan = LogScan()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # reported below
+            messages = list(iter_messages(args.log, topics=[topic], result=scan))
+        for _, _, log_time_ns, _, message in messages:
             if first_ns is None:
                 first_ns = log_time_ns
             if args.rate > 0:
@@ -143,49 +173,137 @@ def _republish(args, info: dict, topic: str) -> int:
     finally:
         rclpy.try_shutdown()
     print(f"replayed {count} poses from {args.log} on {target}")
+    if scan.problem:
+        print(f"parerr: not everything was replayed: {scan.problem}", file=sys.stderr)
+        return 1
     return 0
+
+
+def _design_from_log(recorded: dict):
+    """The design rebuilt from the YAML text stored in the log (through the core's loader,
+    with its bounds: the text goes through a temporary file)."""
+    import tempfile
+
+    from ..accuracy import load_design
+
+    with tempfile.TemporaryDirectory(prefix="parerr-verify-") as folder:
+        path = Path(folder) / "design-from-log.yaml"
+        path.write_text(recorded["design_yaml"])
+        return load_design(path)
+
+
+def _pair_key(message) -> tuple:
+    """What pairs a commanded pose with its answer: the header stamp and frame."""
+    header = message.header
+    return header.stamp.sec, header.stamp.nanosec, header.frame_id
+
+
+def _pairs(poses: list, answers: list, stamped: bool) -> tuple[list, int, int]:
+    """(pose, answer) pairs, poses without answer, answers without pose.
+
+    PoseStamped: by header stamp and frame (FIFO among equal keys), so one missing message
+    does not shift the others. Pose2D has no header: in order, an answer taken only when its
+    x, y are the pose's (the node copies them), so a missing message skips one, not all.
+    """
+    if stamped:
+        waiting: dict[tuple, collections.deque] = collections.defaultdict(collections.deque)
+        for answer in answers:
+            waiting[_pair_key(answer)].append(answer)
+        pairs, lone_poses = [], 0
+        for pose in poses:
+            queue = waiting.get(_pair_key(pose))
+            if queue:
+                pairs.append((pose, queue.popleft()))
+            else:
+                lone_poses += 1
+        return pairs, lone_poses, sum(len(queue) for queue in waiting.values())
+
+    def same(pose, answer) -> bool:
+        return all(
+            a == b or (math.isnan(a) and math.isnan(b))
+            for a, b in ((pose.x, answer.x), (pose.y, answer.y))
+        )
+
+    pairs, i, j, lone_poses, lone_answers = [], 0, 0, 0, 0
+    while i < len(poses) and j < len(answers):
+        if same(poses[i], answers[j]):
+            pairs.append((poses[i], answers[j]))
+            i, j = i + 1, j + 1
+        elif i + 1 < len(poses) and same(poses[i + 1], answers[j]):
+            lone_poses, i = lone_poses + 1, i + 1
+        else:
+            lone_answers, j = lone_answers + 1, j + 1
+    return pairs, lone_poses + len(poses) - i, lone_answers + len(answers) - j
 
 
 def _verify(args, info: dict, topic: str) -> int:
     from ..accuracy import SinglePoseEvaluator, load_design
-    from ..logs import iter_messages
+    from ..logs import LogScan, iter_messages
     from ..ros.conversions import pose_error_from_message
 
     recorded = info.get("metadata", {}).get("parerr", {})
-    robot = args.robot or recorded.get("robot")
-    method = args.method or recorded.get("method") or "auto"
-    edge_points = int(recorded.get("edge_points", 21))
-    if robot is None:
-        print("parerr: the log records no design; pass --robot", file=sys.stderr)
-        return 2
-    evaluator = SinglePoseEvaluator(load_design(robot), method, edge_points)
-    error_topics = [t["topic"] for t in info["topics"] if t["type"] == POSE_ERROR_TYPE]
-    poses, logged = [], []
-    for message_topic, _, _, _, message in iter_messages(args.log, topics=[topic, *error_topics]):
-        (poses if message_topic == topic else logged).append(message)
-    if len(poses) != len(logged):
+    if args.robot:
+        design, source = load_design(args.robot), args.robot
+    elif recorded.get("design_yaml"):
+        design = _design_from_log(recorded)
+        source = f"{design.name} (the design stored in the log)"
+    else:
         print(
-            f"parerr: {len(poses)} poses but {len(logged)} PoseError messages in the log; "
-            "comparing the first pairs in order",
+            "parerr: the log holds no design text (no 'parerr' metadata record with "
+            "design_yaml); pass --robot",
             file=sys.stderr,
         )
+        return 2
+    method = args.method or recorded.get("method") or "auto"
+    edge_points = int(recorded.get("edge_points", 21))
+    evaluator = SinglePoseEvaluator(design, method, edge_points)
+    error_topics = [t["topic"] for t in info["topics"] if t["type"] == POSE_ERROR_TYPE]
+    poses, logged = [], []
+    scan = LogScan()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # reported below, with the counts
+        for message_topic, _, _, _, message in iter_messages(
+            args.log, topics=[topic, *error_topics], result=scan
+        ):
+            (poses if message_topic == topic else logged).append(message)
+    pose_type = next(t["type"] for t in info["topics"] if t["topic"] == topic)
+    stamped = pose_type.endswith("PoseStamped")
+    pairs, lone_poses, lone_answers = _pairs(poses, logged, stamped)
     differences = 0
-    for index, (pose, old) in enumerate(zip(poses, logged, strict=False)):
+    for pose, old in pairs:
         new = pose_error_from_message(evaluator, pose)
         problem = _difference(old, new, args.tolerance)
         if problem:
             differences += 1
             if differences <= 20:
+                where = (
+                    f"stamp {pose.header.stamp.sec}.{pose.header.stamp.nanosec:09d} "
+                    if stamped
+                    else ""
+                )
                 print(
-                    f"pose {index} ({new.x:.6g} m, {new.y:.6g} m, "
+                    f"pose {where}({new.x:.6g} m, {new.y:.6g} m, "
                     f"{math.degrees(new.phi):.6g} deg): {problem}"
                 )
-    compared = min(len(poses), len(logged))
     print(
-        f"verified {compared} poses against {robot} ({method}): {differences} differ "
+        f"verified {len(pairs)} poses against {source} ({method}): {differences} differ "
         f"(relative tolerance {args.tolerance:g})"
     )
-    return 1 if differences else 0
+    unchecked = {
+        "commanded poses without a logged answer": lone_poses,
+        "answers without a logged commanded pose": lone_answers,
+        "messages whose bytes do not deserialize (skipped)": scan.undecodable,
+        "messages on channels the log never defines": scan.orphans,
+        "damaged chunks skipped": scan.scan.damaged_chunks,
+    }
+    missing = {what: count for what, count in unchecked.items() if count}
+    if missing:
+        print(
+            "parerr: not everything was checked: "
+            + ", ".join(f"{count} {what}" for what, count in missing.items()),
+            file=sys.stderr,
+        )
+    return 1 if differences or missing else 0
 
 
 def _difference(old, new, tolerance: float) -> str:
@@ -205,22 +323,27 @@ def _difference(old, new, tolerance: float) -> str:
 
 
 def cmd_log_info(args, parser) -> int:
-    if not args.log.is_file():
-        parser.error(f"{args.log}: no such file")
-    if args.json:
-        from ..logs import read_log_info
-
-        print(json.dumps(read_log_info(args.log), indent=2, default=str))
-        return 0
-    print_log_info(args.log)
-    return 0
-
-
-def print_log_info(path: Path) -> None:
-    """Human-readable summary of a log: topics, types, counts, time span."""
+    """Exit 0 for a usable log (also an unclosed one), 1 when damage or orphans were skipped."""
     from ..logs import read_log_info
 
-    info = read_log_info(path)
+    if not args.log.is_file():
+        parser.error(f"{args.log}: no such file")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the problem is printed with the summary
+        info = read_log_info(args.log)
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+    else:
+        print_log_info(args.log, info)
+    return 1 if info["damaged_chunks"] or info["orphan_messages"] else 0
+
+
+def print_log_info(path: Path, info: dict | None = None) -> None:
+    """Human-readable summary of a log: topics, types, counts, time span, recorded design."""
+    if info is None:
+        from ..logs import read_log_info
+
+        info = read_log_info(path)
     start = info["start_ns"]
     span = (
         f"from {time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime(start / 1e9))} UTC, "
@@ -233,26 +356,53 @@ def print_log_info(path: Path) -> None:
         print(f"  {topic['topic']:44s} {topic['type']:46s} {topic['count']:8d}")
     recorded = info.get("metadata", {}).get("parerr")
     if recorded:
-        print(f"  recorded with robot {recorded.get('robot')}, method {recorded.get('method')}")
+        print(
+            f"  recorded with design {recorded.get('design_name') or recorded.get('robot')} "
+            f"(robot {recorded.get('robot')!r}), method {recorded.get('method')}, "
+            f"edge points {recorded.get('edge_points')}, eps {recorded.get('eps', '?')}, "
+            f"parerr {recorded.get('parerr_version', '?')}, "
+            f"ROS {recorded.get('ros_distro') or '?'}; design text "
+            + ("stored" if recorded.get("design_yaml") else "not stored")
+        )
     if info.get("problem"):
         print(f"  warning: {info['problem']}")
     if not info.get("complete", True):
         print(
-            f"  this log was not finalized (its writer was stopped abruptly); most tools will "
-            f"refuse it: run  parerr log-recover {path} FIXED.mcap"
+            "  this log has no footer (its writer did not close it); most tools will refuse "
+            f"it: run  parerr log-recover {path} FIXED.mcap"
         )
 
 
 def cmd_log_recover(args, parser) -> int:
+    """Exit 0 when every message was copied (an unfinished tail of an unclosed log aside),
+    1 when something inside the file was lost or the output could not be written."""
     from ..logs import recover
+    from .output import new_output
 
     if not args.log.is_file():
         parser.error(f"{args.log}: no such file")
-    if args.fixed.exists():
-        parser.error(f"{args.fixed}: exists already (recover writes a new file)")
     if args.fixed.resolve() == args.log.resolve():
         parser.error("FIXED.mcap must differ from BROKEN.mcap")
-    result = recover(args.log, args.fixed)
-    state = "was complete" if result["complete"] else f"was cut short ({result['problem']})"
-    print(f"wrote {args.fixed}: {result['message_count']} messages; {args.log} {state}")
-    return 0
+    try:
+        with new_output(args.fixed, args.force) as temporary:
+            result = recover(args.log, temporary, overwrite=True)
+    except OSError as error:
+        print(f"parerr: cannot write {args.fixed}: {error.strerror or error}", file=sys.stderr)
+        return 1
+    state = "was complete" if result["complete"] else "had no footer (not closed)"
+    lost = (
+        f"; LOST: {result['damaged_chunks']} damaged chunk(s), "
+        f"{result['bytes_skipped'] - result['tail_bytes']} bytes skipped, "
+        f"{result['orphan_messages']} message(s) on undefined channels"
+        if result["lost"]
+        else ""
+    )
+    tail = (
+        f"; its last {result['tail_bytes']} bytes were an unfinished record (not recoverable)"
+        if result["tail_bytes"] and not result["lost"]
+        else ""
+    )
+    print(f"wrote {args.fixed}: {result['message_count']} messages; {args.log} {state}{lost}{tail}")
+    if result["problem"] and result["lost"]:
+        print(f"parerr: {result['problem']}", file=sys.stderr)
+    return 1 if result["lost"] else 0

@@ -15,7 +15,11 @@ metadata ``offered_qos_profiles`` and ``topic_type_hash``.
   flushing periodically, never raising a write error into the caller.
 - :mod:`.reader`: :func:`read_log_info`, :func:`iter_messages`, :func:`iter_service_calls`, also
   for files whose writer was killed.
-- :mod:`.recovery`: :func:`recover`, a finalized copy of such a file.
+- :mod:`.recovery`: :func:`recover`, a finalized copy of such a file (or of a damaged one).
+- :mod:`._scan`: the bounded reader under both: lengths checked before anything is read, a
+  record or a chunk's decompressed content over :data:`MAX_RECORD_BYTES` (128 MiB) refused
+  (:class:`LogLimitError`), a non-MCAP file refused (:class:`NotMcapError`), damaged chunks
+  skipped and counted, the read resumed at the next intact chunk.
 
 Services: each service is logged as two plain topics, ``<service>/request`` typed
 ``<pkg>/srv/<Srv>_Request`` and ``<service>/response`` typed ``<pkg>/srv/<Srv>_Response``; a request
@@ -35,9 +39,11 @@ deserialize with ``reader.typestore.deserialize_cdr(raw, normalize_msgtype(conn.
 KeyError for these two topics (it would for any convention carrying service types).
 """
 
+from ._scan import MAX_RECORD_BYTES, LogFormatError, LogLimitError, NotMcapError
 from .qos import offered_qos_profiles
 from .reader import (
     LoggedMessage,
+    LogScan,
     ServiceCall,
     TruncatedLogWarning,
     iter_messages,
@@ -51,11 +57,20 @@ from .writer import (
     DEFAULT_FLUSH_INTERVAL_S,
     DEFAULT_MAX_QUEUE_BYTES,
     DEFAULT_MAX_QUEUE_MESSAGES,
+    DESIGN_METADATA_KEYS,
+    DESIGN_METADATA_NAME,
     McapLogWriter,
 )
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
+    "DESIGN_METADATA_KEYS",
+    "DESIGN_METADATA_NAME",
+    "LogFormatError",
+    "LogLimitError",
+    "LogScan",
+    "MAX_RECORD_BYTES",
+    "NotMcapError",
     "DEFAULT_FLUSH_INTERVAL_S",
     "DEFAULT_MAX_QUEUE_BYTES",
     "DEFAULT_MAX_QUEUE_MESSAGES",

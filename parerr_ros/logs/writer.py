@@ -26,17 +26,24 @@ Records: ``log_time`` = receive time, ``publish_time`` = send time, both ns sinc
 (rosbag2's ``recv_timestamp``/``send_timestamp``). ``sequence`` is a per-channel counter from 1
 (rosbag2 writes 0, which MCAP defines as "unset"; a counter is allowed and lets readers see the
 write order of messages with equal times). Chunks are uncompressed by default, as rosbag2 writes
-them. No ``rosbag2`` metadata record: rosbag2 reads MCAP files without one (Humble bags have none)
+them; ``compression="zstd"`` (or ``"lz4"``) compresses them, and rosbags and mcap-ros2-support
+still decode every channel. :meth:`McapLogWriter.add_design_metadata` writes the ``parerr``
+metadata record (design YAML text, method, edge points, eps, versions) that makes a log
+self-describing. :meth:`McapLogWriter.close` returns the error that kept the file from being
+complete (None when it is), so a disk that fills at shutdown is reported. No ``rosbag2``
+metadata record: rosbag2 reads MCAP files without one (Humble bags have none)
 and a hand-written ``BagMetadata`` YAML could only get out of step with rosbag2's schema.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import threading
 import time
 import weakref
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -59,6 +66,21 @@ DEFAULT_CHUNK_SIZE = 64 * 1024  # bytes; small so a killed writer loses little (
 DEFAULT_FLUSH_INTERVAL_S = 1.0  # max age of unflushed data [s]
 DEFAULT_MAX_QUEUE_MESSAGES = 100_000  # messages waiting for the writer thread
 DEFAULT_MAX_QUEUE_BYTES = 256 * 1024 * 1024  # their payload [bytes]
+
+#: Name of the metadata record :meth:`McapLogWriter.add_design_metadata` writes.
+DESIGN_METADATA_NAME = "parerr"
+#: Its keys (all values are text).
+DESIGN_METADATA_KEYS = (
+    "design_yaml",
+    "method",
+    "edge_points",
+    "eps",
+    "parerr_version",
+    "ros_distro",
+    "robot",
+    "design_name",
+    "pose_type",
+)
 
 COMPRESSION = {
     "none": CompressionType.NONE,
@@ -339,6 +361,47 @@ class McapLogWriter:
         self._message_count += 1
         return True
 
+    def add_design_metadata(
+        self,
+        *,
+        design_yaml: str,
+        method: str,
+        edge_points: int,
+        eps: Sequence[float],
+        ros_distro: str,
+        robot: str = "",
+        design_name: str = "",
+        pose_type: str = "",
+        parerr_version: str | None = None,
+    ) -> dict[str, str]:
+        """Write the ``parerr`` metadata record that makes the log self-describing.
+
+        ``design_yaml``: the design file's text as it was loaded (``replay --verify`` rebuilds
+        the design from it, not from a path that may have changed); ``method`` and
+        ``edge_points`` as the node evaluates; ``eps``: the design's joint error bounds
+        [m or rad, per leg]; ``ros_distro``: e.g. ``"jazzy"``; ``robot``: what the user named
+        (built-in name or path); ``design_name``; ``pose_type`` (``PoseStamped``/``Pose2D``);
+        ``parerr_version`` defaults to this package's. Values are stored as text under
+        :data:`DESIGN_METADATA_KEYS` (``eps`` as a JSON list); returns that mapping.
+        """
+        if not isinstance(design_yaml, str) or not design_yaml.strip():
+            raise ValueError("design_yaml must be the design's YAML text (non-empty)")
+        if parerr_version is None:
+            from .. import __version__ as parerr_version
+        record = {
+            "design_yaml": design_yaml,
+            "method": str(method),
+            "edge_points": str(int(edge_points)),
+            "eps": json.dumps([float(value) for value in eps]),
+            "parerr_version": str(parerr_version),
+            "ros_distro": str(ros_distro),
+            "robot": str(robot),
+            "design_name": str(design_name),
+            "pose_type": str(pose_type),
+        }
+        self.add_metadata(DESIGN_METADATA_NAME, record)
+        return record
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Write an MCAP metadata record (e.g. the design and method a log was made with)."""
         with self._lock:
@@ -356,9 +419,14 @@ class McapLogWriter:
             self._sink.put_control(("flush", done))
         return done.wait(timeout_s)
 
-    def close(self) -> None:
+    def close(self) -> BaseException | None:
         """Write what is queued, finalize the file (last chunk, summary, footer) and close it.
 
-        Idempotent, and never raises a write error (see :attr:`error`).
+        Returns None when the file is complete on disk, else the exception that stopped the
+        writer or failed the finalization (e.g. ``OSError(ENOSPC)`` when the disk fills while
+        the summary is written at shutdown): the caller reports it, as this method never
+        raises a write error. Idempotent: every call returns the same value (also
+        :attr:`error` afterwards).
         """
         self._finalizer()
+        return self._sink.error
