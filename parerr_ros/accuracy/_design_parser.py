@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .field_check import FieldCheck
+from .field_check import FieldCheck, key_text, short_repr
 from .legs import SUPPORTED_LEG_KINDS, LegGeometry
 from .workspace import (
     DiskWorkspace,
@@ -57,14 +57,15 @@ def _parse_leg(item: Any, path: str, check: FieldCheck) -> LegGeometry | None:
         supported = ", ".join(f"{t} (actuated {a})" for t, a in SUPPORTED_LEG_KINDS)
         check.fail(
             f"{path}.type",
-            f"unsupported leg {leg_type!r} actuated {actuated!r}; supported: {supported}",
+            f"unsupported leg {short_repr(leg_type)} actuated {short_repr(actuated)}; "
+            f"supported: {supported}",
         )
         return None
     allowed = _COMMON_LEG_FIELDS | _LEG_FIELDS[kind]
     for key in item:
         if key not in allowed:
             check.fail(
-                f"{path}.{key}",
+                f"{path}.{key_text(key)}",
                 f"not a field of a {leg_type} leg (allowed: {', '.join(sorted(allowed))})",
             )
     for key in sorted(_LEG_FIELDS[kind]):
@@ -75,7 +76,7 @@ def _parse_leg(item: Any, path: str, check: FieldCheck) -> LegGeometry | None:
     platform = check.vector(item.get("platform"), f"{path}.platform")
     mode = item.get("mode", 1)
     if mode not in (1, -1) or isinstance(mode, bool):
-        check.fail(f"{path}.mode", f"must be 1 or -1 (got {mode!r})")
+        check.fail(f"{path}.mode", f"must be 1 or -1 (got {short_repr(mode)})")
         mode = 1
     limits = (-math.inf, math.inf)
     if "joint_limits" in item:
@@ -139,11 +140,11 @@ def parse_workspace(value: Any, check: FieldCheck) -> Workspace | None:
         "rectangle": {"type", "lower", "upper"},
     }
     if not isinstance(kind, str) or kind not in expected:  # a list would not even hash
-        check.fail("workspace.type", f"must be disk, polygon or rectangle (got {kind!r})")
+        check.fail("workspace.type", f"must be disk, polygon or rectangle (got {short_repr(kind)})")
         return None
     for key in value:
         if key not in expected[kind]:
-            check.fail(f"workspace.{key}", f"not a field of a {kind} workspace")
+            check.fail(f"workspace.{key_text(key)}", f"not a field of a {kind} workspace")
     if kind == "disk":
         center = check.vector(value.get("center", [0.0, 0.0]), "workspace.center")
         radius = check.number(value.get("radius"), "workspace.radius", positive=True)
@@ -194,10 +195,10 @@ def parse_analysis(
         return {}
     fields = {}
     for key, item in value.items():
-        path = f"analysis.{key}"
+        path = f"analysis.{key_text(key)}"
         if key == "method":
             if item not in methods:
-                check.fail(path, f"must be one of {', '.join(methods)} (got {item!r})")
+                check.fail(path, f"must be one of {', '.join(methods)} (got {short_repr(item)})")
             else:
                 fields[key] = item
         elif key == "edge_points":
@@ -206,7 +207,10 @@ def parse_analysis(
                 or not isinstance(item, int)
                 or not 2 <= item <= max_edge_points
             ):
-                check.fail(path, f"must be an integer >= 2 and <= {max_edge_points} (got {item!r})")
+                check.fail(
+                    path,
+                    f"must be an integer >= 2 and <= {max_edge_points} (got {short_repr(item)})",
+                )
             else:
                 fields[key] = item
         elif key in ("direction_threshold", "type2_threshold", "type1_threshold"):

@@ -55,7 +55,7 @@ from ._design_parser import (
     parse_orientations,
     parse_workspace,
 )
-from .field_check import FieldCheck, FieldProblemsError
+from .field_check import FieldCheck, FieldProblemsError, key_text, short_repr
 from .legs import LegGeometry
 from .workspace import Workspace
 
@@ -155,11 +155,11 @@ def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
     known = {"name", "description", "eps", "legs", "workspace", "orientations", "analysis"}
     for key in data:
         if key not in known:
-            check.fail(str(key), f"unknown field (expected one of {', '.join(sorted(known))})")
+            check.fail(key_text(key), f"unknown field (expected one of {', '.join(sorted(known))})")
 
     name = data.get("name")
     if not isinstance(name, str) or not name.strip():
-        check.fail("name", f"must be a non-empty string (got {name!r})")
+        check.fail("name", f"must be a non-empty string (got {short_repr(name)})")
         name = "unnamed"
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -213,33 +213,29 @@ def builtin_robots() -> dict[str, Path]:
 def load_design(name_or_path: str | Path) -> RobotDesign:
     """Load a built-in design by name (e.g. ``paper-3prr``) or a YAML file by path.
 
+    The file is read within the bounds of :func:`.yaml_bounds.load_bounded_yaml`: a regular
+    file (no FIFO or device) of at most :data:`MAX_DESIGN_FILE_BYTES` bytes, at most
+    :data:`.yaml_bounds.MAX_YAML_DEPTH` nested collections, :data:`.yaml_bounds.MAX_YAML_ALIASES`
+    aliases and :data:`.yaml_bounds.MAX_YAML_NODES` nodes with aliases expanded. Values quoted
+    in messages are shortened (:func:`.field_check.short_repr`).
+
     Raises:
-        DesignError: unknown name, unreadable file, a file larger than
-            :data:`MAX_DESIGN_FILE_BYTES` (refused before it is read), bad YAML or invalid
-            content.
+        DesignError: unknown name, unreadable or refused file, bad YAML or invalid content;
+            a refused file is one problem, at field ``<file>``, so its message is one line.
     """
-    import yaml  # Only this loader needs YAML; the numerics stay numpy-only.
+    from .yaml_bounds import YamlBoundsError, load_bounded_yaml
 
     text = str(name_or_path)
     builtins = builtin_robots()
     path = builtins.get(text, Path(text))
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         names = ", ".join(sorted(builtins)) or "none found"
         raise DesignError(
-            [("robot", f"{text!r} is neither a built-in design ({names}) nor a file")], text
+            [("robot", f"{short_repr(text)} is neither a built-in design ({names}) nor a file")],
+            text,
         )
-    too_large = DesignError(
-        [("<file>", f"larger than {MAX_DESIGN_FILE_BYTES} bytes, the bound on a design file")],
-        str(path),
-    )
     try:
-        if path.stat().st_size > MAX_DESIGN_FILE_BYTES:
-            raise too_large
-        with path.open("rb") as stream:  # bounded read: the file may grow meanwhile
-            raw = stream.read(MAX_DESIGN_FILE_BYTES + 1)
-        if len(raw) > MAX_DESIGN_FILE_BYTES:
-            raise too_large
-        data = yaml.safe_load(raw.decode("utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
-        raise DesignError([("<file>", f"cannot read YAML: {error}")], str(path)) from error
+        data = load_bounded_yaml(path, max_bytes=MAX_DESIGN_FILE_BYTES)
+    except YamlBoundsError as error:
+        raise DesignError([("<file>", error.reason)], str(path)) from None
     return design_from_mapping(data, source=str(path))

@@ -74,7 +74,7 @@ def run(args) -> int:
     try:
         spec = load_study(args.spec)
     except StudyError as error:
-        print(f"parerr study: {error.one_line()}", file=sys.stderr)
+        print(f"parerr study: {error.source}: {error.one_line()}", file=sys.stderr)
         return 2
     if args.workers is not None and args.workers < 1:
         print(f"parerr study: --workers must be >= 1 (got {args.workers})", file=sys.stderr)

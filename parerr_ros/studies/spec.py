@@ -55,7 +55,14 @@ from typing import Any
 
 import numpy as np
 
-from parerr_ros.accuracy import DesignError, builtin_robots, design_from_mapping
+from parerr_ros.accuracy import (
+    MAX_DESIGN_FILE_BYTES,
+    DesignError,
+    builtin_robots,
+    design_from_mapping,
+)
+from parerr_ros.accuracy.field_check import short_repr
+from parerr_ros.accuracy.yaml_bounds import YamlBoundsError, load_bounded_yaml
 
 from .params import FAMILY, FAMILY_LEG_TYPES, PathError, get_path, parse_path
 from .spec_model import (
@@ -81,16 +88,20 @@ __all__ = ["StudyError", "StudySpec", "load_study", "study_from_mapping"]
 def load_study(path: str | Path) -> StudySpec:
     """Read and validate a study YAML file.
 
-    Raises:
-        StudyError: unreadable file or any invalid field (all problems, with field paths).
-    """
-    import yaml
+    The file (and a base design file) is read within the bounds of
+    :func:`parerr_ros.accuracy.yaml_bounds.load_bounded_yaml`: a regular file of at most
+    :data:`~parerr_ros.accuracy.yaml_bounds.MAX_YAML_FILE_BYTES` bytes, bounded nesting,
+    aliases and expanded size.
 
+    Raises:
+        StudyError: unreadable or refused file (one problem at ``<file>``) or any invalid field
+            (all problems, with field paths).
+    """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
-        raise StudyError([("<file>", f"cannot read YAML: {error}")], str(path)) from error
+        data = load_bounded_yaml(path)
+    except YamlBoundsError as error:
+        raise StudyError([("<file>", error.reason)], str(path)) from None
     return study_from_mapping(data, source=str(path), folder=path.parent, default_name=path.stem)
 
 
@@ -109,7 +120,7 @@ def study_from_mapping(
     check.keys(data, "", known | {"constraints", "search", "batch_size", "description"})
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name.strip():
-        check.fail("name", f"must be a non-empty string (got {name!r})")
+        check.fail("name", f"must be a non-empty string (got {short_repr(name)})")
         name = default_name
     base_text, base = _read_base(data.get("base"), folder, check)
     region, orientations, step = _read_workspace(data.get("workspace", {}), base, check)
@@ -118,7 +129,9 @@ def study_from_mapping(
     parameters = _read_parameters(data.get("parameters"), base, check)
     objective = data.get("objective", "worst_position_error")
     if objective not in OBJECTIVES:
-        check.fail("objective", f"must be one of {', '.join(OBJECTIVES)} (got {objective!r})")
+        check.fail(
+            "objective", f"must be one of {', '.join(OBJECTIVES)} (got {short_repr(objective)})"
+        )
     constraints = _read_constraints(data.get("constraints", {}), max_stroke, check)
     search = _read_search(data.get("search", {}), parameters, check)
     batch_size = check.integer(data.get("batch_size", 4), "batch_size", 1) or 4
@@ -144,24 +157,24 @@ def study_from_mapping(
 
 
 def _read_base(value: Any, folder: Path | None, check: FieldCheck) -> tuple[str, dict]:
-    import yaml
-
     if not isinstance(value, str) or not value.strip():
-        check.fail("base", f"required: a built-in design name or a design file (got {value!r})")
+        check.fail(
+            "base", f"required: a built-in design name or a design file (got {short_repr(value)})"
+        )
         return "", {}
     builtins = builtin_robots()
     path = builtins.get(value) or Path(value)
     if not path.is_absolute() and value not in builtins and folder is not None:
         path = folder / path
-    if not path.is_file():
+    if not path.exists():
         names = ", ".join(sorted(builtins))
-        check.fail("base", f"{value!r} is neither a built-in design ({names}) nor a file")
+        check.fail("base", f"{short_repr(value)} is neither a built-in design ({names}) nor a file")
         return value, {}
     try:
-        mapping = yaml.safe_load(path.read_text())
+        mapping = load_bounded_yaml(path, max_bytes=MAX_DESIGN_FILE_BYTES)
         design_from_mapping(mapping, source=str(path))
-    except yaml.YAMLError as error:
-        check.fail("base", f"cannot read {path}: {error}")
+    except YamlBoundsError as error:
+        check.fail("base", f"cannot read {path}: {error.reason}")
         return value, {}
     except DesignError as error:
         for where, reason in error.problems:
@@ -209,7 +222,9 @@ def _read_analysis(value: Any, check: FieldCheck) -> tuple[str, int | None]:
     check.keys(value, "analysis", {"method", "edge_points"})
     method = value.get("method", "auto")
     if method not in METHODS:
-        check.fail("analysis.method", f"must be one of {', '.join(METHODS)} (got {method!r})")
+        check.fail(
+            "analysis.method", f"must be one of {', '.join(METHODS)} (got {short_repr(method)})"
+        )
     edge_points = None
     if "edge_points" in value:
         edge_points = check.integer(value["edge_points"], "analysis.edge_points", 2)
@@ -224,7 +239,7 @@ def _read_joints(value: Any, base: dict, check: FieldCheck) -> tuple[str, tuple[
     check.keys(value, "joints", {"window", "max_stroke"})
     window = value.get("window", "placed")
     if window not in WINDOWS:
-        check.fail("joints.window", f"must be placed or fixed (got {window!r})")
+        check.fail("joints.window", f"must be placed or fixed (got {short_repr(window)})")
     if "max_stroke" not in value:
         if window != "placed" or not base:
             return window, inf3
@@ -262,10 +277,12 @@ def _read_parameters(value: Any, base: dict, check: FieldCheck) -> tuple[Paramet
         if parameter is None:
             continue
         if parameter.label in RESERVED_COLUMNS or parameter.label.startswith(RESERVED_PREFIXES):
-            check.fail(f"{where}.name", f"{parameter.label!r} is a results column; rename it")
+            check.fail(
+                f"{where}.name", f"{short_repr(parameter.label)} is a results column; rename it"
+            )
             continue
         if parameter.label in {p.label for p in parameters}:
-            check.fail(where, f"{parameter.label!r} is already a parameter")
+            check.fail(where, f"{short_repr(parameter.label)} is already a parameter")
             continue
         parameters.append(parameter)
     return tuple(parameters)
@@ -279,7 +296,9 @@ def _read_parameter(item, where, base, leg_types, check: FieldCheck) -> Paramete
     target = item[kind]
     if kind == "family":
         if target not in FAMILY:
-            check.fail(f"{where}.family", f"must be one of {', '.join(FAMILY)} (got {target!r})")
+            check.fail(
+                f"{where}.family", f"must be one of {', '.join(FAMILY)} (got {short_repr(target)})"
+            )
             return None
         needs = FAMILY_LEG_TYPES.get(target)
         if base and len(leg_types) != 1:
@@ -311,14 +330,14 @@ def _read_parameter(item, where, base, leg_types, check: FieldCheck) -> Paramete
     if "range" in item:
         pair = item["range"]
         if not isinstance(pair, list) or len(pair) != 2:
-            check.fail(f"{where}.range", f"must be [low, high] (got {pair!r})")
+            check.fail(f"{where}.range", f"must be [low, high] (got {short_repr(pair)})")
             return None
         low = check.number(pair[0], f"{where}.range[0]")
         high = check.number(pair[1], f"{where}.range[1]")
         if low is None or high is None:
             return None
         if low >= high:
-            check.fail(f"{where}.range", f"low must be below high (got {pair!r})")
+            check.fail(f"{where}.range", f"low must be below high (got {short_repr(pair)})")
             return None
         return Parameter(label, kind, target, low=low, high=high, points=points)
     values = item["values"]
@@ -370,7 +389,10 @@ def _read_search(value: Any, parameters, check: FieldCheck) -> Search:
     check.keys(value, "search", allowed | {"include_base"})
     strategy = value.get("strategy", "grid")
     if strategy not in STRATEGIES:
-        check.fail("search.strategy", f"must be one of {', '.join(STRATEGIES)} (got {strategy!r})")
+        check.fail(
+            "search.strategy",
+            f"must be one of {', '.join(STRATEGIES)} (got {short_repr(strategy)})",
+        )
     fields: dict[str, Any] = {"strategy": strategy}
     for key, minimum in (
         ("points", 1),
@@ -385,7 +407,7 @@ def _read_search(value: Any, parameters, check: FieldCheck) -> Search:
         fields["tol"] = check.number(value["tol"], "search.tol", positive=True) or 0.01
     include = value.get("include_base", True)
     if not isinstance(include, bool):
-        check.fail("search.include_base", f"must be true or false (got {include!r})")
+        check.fail("search.include_base", f"must be true or false (got {short_repr(include)})")
     fields["include_base"] = bool(include)
     search = Search(**fields)
     if strategy == "grid":

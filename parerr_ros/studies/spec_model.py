@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..accuracy.field_check import FieldCheck as CoreFieldCheck
-from ..accuracy.field_check import FieldProblemsError
+from ..accuracy.field_check import FieldProblemsError, key_text, short_repr
 from .scoring import count_names, metric_names
 
 STRATEGIES = ("grid", "sobol", "lhs", "optimize")
@@ -136,12 +136,12 @@ class FieldCheck(CoreFieldCheck):
 
     def integer(self, value: Any, path: str, minimum: int) -> int | None:
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            self.fail(path, f"must be an integer >= {minimum} (got {value!r})")
+            self.fail(path, f"must be an integer >= {minimum} (got {short_repr(value)})")
             return None
         return value
 
     def keys(self, data: Mapping, path: str, allowed: set[str]) -> None:
         for key in data:
             if key not in allowed:
-                where = f"{path}.{key}" if path else str(key)
+                where = f"{path}.{key_text(key)}" if path else key_text(key)
                 self.fail(where, f"unknown field (expected one of {', '.join(sorted(allowed))})")
