@@ -43,7 +43,7 @@ unexport _ROS_WHEELS_BOOTSTRAP_COMPLETE
 ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 100 + 1 )))
 
-MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) \
+MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv msg_defs/action/*.action) \
                msg_defs/CMakeLists.txt msg_defs/package.xml
 PKG_SOURCES := setup.py setup.cfg package.xml resource/parerr_ros \
                $(wildcard config/*.yaml config/robots/*.yaml) tools/install_data_files.py

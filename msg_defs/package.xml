@@ -3,7 +3,7 @@
 <package format="3">
   <name>parerr_msgs</name>
   <version>0.1.0</version>
-  <description>Messages and services of parerr: local maximum pose errors of planar parallel robots.</description>
+  <description>Messages, services and actions of parerr: local maximum pose errors of planar parallel robots.</description>
   <maintainer email="parerr@example.com">parerr team</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,7 @@
 
   <depend>std_msgs</depend>
   <depend>builtin_interfaces</depend>
+  <depend>action_msgs</depend>  <!-- the actions (action/*.action) -->
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
