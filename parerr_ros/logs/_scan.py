@@ -47,6 +47,7 @@ _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 
 _METADATA, _DATA_END = 0x0C, 0x0F
 _KNOWN_OPCODES = frozenset(range(0x01, 0x10))
 _FOOTER_LENGTH = 20
+_PIECE = 1 << 20  # bytes decompressed per step
 _RESYNC_WINDOW = 1 << 20  # bytes searched per read while resynchronizing
 # A record header whose length fits in 32 bits: opcode, 4 low length bytes, 4 zero bytes.
 _CANDIDATE = re.compile(rb"(?=[\x02\x06\x0c\x0f][\x00-\xff]{4}\x00\x00\x00\x00)")
@@ -176,19 +177,36 @@ def _parse(opcode: int, body: _Bytes):
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    """A chunk's records, decompressed with an output bound of ``size + 1`` bytes."""
+    """A chunk's records, decompressed with an output bound of ``size + 1`` bytes.
+
+    Read in pieces of at most :data:`_PIECE` bytes, so memory follows what the data really
+    expands to (a lying size costs nothing until the output is there), never the declared size.
+    """
     try:
         if compression == "":
             out = data
         elif compression == "zstd":
             import zstandard
 
+            pieces, left = [], size + 1
             with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data)) as stream:
-                out = stream.read(size + 1)
+                while left > 0 and (piece := stream.read(min(left, _PIECE))):
+                    pieces.append(piece)
+                    left -= len(piece)
+            out = b"".join(pieces)
         elif compression == "lz4":
             import lz4.frame
 
-            out = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
+            decompressor = lz4.frame.LZ4FrameDecompressor()
+            pieces, left, feed = [], size + 1, data
+            while left > 0 and not decompressor.eof:
+                piece = decompressor.decompress(feed, max_length=min(left, _PIECE))
+                feed = b""
+                if not piece and decompressor.needs_input:
+                    break
+                pieces.append(piece)
+                left -= len(piece)
+            out = b"".join(pieces)
         else:
             raise _DamagedError(f"unknown chunk compression {compression[:40]!r}")
     except _DamagedError:
@@ -326,6 +344,29 @@ def _resync(file: _File, start: int) -> int | None:
     return None
 
 
+def _summary_definitions(file: _File) -> list:
+    """Schemas and channels of the summary section, [] when there is no intact footer."""
+    footer_at = file.size - len(MAGIC) - 9 - _FOOTER_LENGTH
+    if footer_at < len(MAGIC) or file.read_at(file.size - len(MAGIC), 8) != MAGIC:
+        return []
+    try:
+        opcode, _, body = _record_at(file, footer_at)
+        if opcode != _FOOTER:
+            return []
+        footer = _parse(opcode, body)
+        pos, found = footer.summary_start, []
+        if not len(MAGIC) <= pos < footer_at:
+            return []
+        while pos < footer_at:
+            opcode, end, body = _record_at(file, pos)
+            if opcode in (_SCHEMA, _CHANNEL):
+                found.append(_parse(opcode, body))
+            pos = end
+        return found
+    except (_DamagedError, LogLimitError):
+        return []  # a damaged summary: the data section alone is read
+
+
 def scan_records(path: str | os.PathLike[str], report: ScanReport) -> Iterator:
     """Yield the records of the file in file order, chunks opened; fill ``report``.
 
@@ -338,6 +379,9 @@ def scan_records(path: str | os.PathLike[str], report: ScanReport) -> Iterator:
             raise NotMcapError(
                 f"{os.fspath(path)} is not an MCAP file (its first bytes are not the MCAP magic)"
             )
+        # The summary's schemas and channels first (when the footer is intact): they let the
+        # messages of intact chunks be read even when the chunk defining their channel is lost.
+        yield from _summary_definitions(file)
         pos = len(MAGIC)
         while pos < file.size:
             try:
