@@ -120,6 +120,7 @@ def compute_error_map(
     edge_points: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     chunk_poses: int | None = None,
+    on_chunk: Callable[[PoseErrors, int, int], int | None] | None = None,
 ) -> ErrorMap:
     """Local maximum errors at every grid node strictly inside the workspace.
 
@@ -128,6 +129,9 @@ def compute_error_map(
         progress: called as ``progress(done, total)`` after each chunk of poses.
         chunk_poses: poses per call of the core (default :data:`CHUNK_POSES`); smaller chunks
             call ``progress`` more often and give the same numbers.
+        on_chunk: called as ``on_chunk(result, done, total)`` after each chunk with that
+            chunk's :class:`PoseErrors` (for running maxima, say); it may return the number of
+            poses of the next chunk (None: unchanged), or raise to abandon the map (a cancel).
     """
     if not (np.isfinite(step) and step > 0.0):
         raise ValueError(f"step must be a positive number of metres (got {step})")
@@ -156,7 +160,8 @@ def compute_error_map(
         raise ValueError(f"chunk_poses must be at least 1 (got {chunk_poses})")
     # One backend for the whole map, chosen on its whole work (not per chunk).
     backend = select_backend(method_used, poses=len(flat), edge_points=edge_points_used).NAME
-    for start in range(0, len(flat), size):
+    start = 0
+    while start < len(flat):
         # Poses and results chunk by chunk: the same few MB are used again for every chunk
         # (fresh memory costs the kernel its page faults: 14 % of a map's time, measured).
         where = flat[start : start + size]  # the grids are C-ordered: reshape(-1) is a view
@@ -170,8 +175,11 @@ def compute_error_map(
         status.reshape(-1)[where] = result.status
         position_method.reshape(-1)[where] = result.position_method
         orientation_method.reshape(-1)[where] = result.orientation_method
+        start += len(where)
         if progress is not None:
-            progress(min(start + size, len(flat)), len(flat))
+            progress(start, len(flat))
+        if on_chunk is not None:
+            size = max(1, int(on_chunk(result, start, len(flat)) or size))
     return ErrorMap(
         robot=design.name,
         phi=float(phi),

@@ -19,15 +19,29 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from queue import Empty
 
-__all__ = ["BrokenProcessPool", "ComputeWorker"]
+__all__ = [
+    "BrokenProcessPool",
+    "ComputeWorker",
+    "cancel_requested",
+    "report_progress",
+]
 
 #: How often the worker checks that the node is still alive [s].
 PARENT_CHECK_PERIOD = 0.5
 
+# Worker-side ends of the job channel (set by the initializer in the worker process; None in
+# the node and in a worker made without a channel).
+_progress_queue = None
+_cancel_job = None
 
-def _exit_with_parent(parent_pid: int) -> None:
-    """Worker initializer: leave when the node is gone (SIGKILL gives it no chance to stop us)."""
+
+def _init_worker(parent_pid: int, progress_queue=None, cancel_job=None) -> None:
+    """Worker initializer: leave when the node is gone (SIGKILL gives it no chance to stop us),
+    and keep the job channel, if any."""
+    global _progress_queue, _cancel_job
+    _progress_queue, _cancel_job = progress_queue, cancel_job
 
     def watch() -> None:
         while os.getppid() == parent_pid:
@@ -35,6 +49,18 @@ def _exit_with_parent(parent_pid: int) -> None:
         os._exit(0)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def report_progress(job_id: int, report) -> None:
+    """Worker side: send ``(job_id, report)`` to the node (nothing without a job channel)."""
+    if _progress_queue is not None:
+        _progress_queue.put((job_id, report))
+
+
+def cancel_requested(job_id: int) -> bool:
+    """Worker side: whether the node asked to cancel job ``job_id`` (see
+    :meth:`ComputeWorker.cancel`)."""
+    return _cancel_job is not None and _cancel_job.value == job_id
 
 
 @contextlib.contextmanager
@@ -61,11 +87,20 @@ def _sigint_ignored():
 
 
 class ComputeWorker:
-    """One worker process; :meth:`submit` restarts it when it has died."""
+    """One worker process; :meth:`submit` restarts it when it has died.
 
-    def __init__(self) -> None:
+    ``job_channel=True`` gives the worker a way to talk back during a job: the job reports
+    with :func:`report_progress` (the node reads :meth:`progress_reports`), and checks
+    :func:`cancel_requested` for the job number the node passed to :meth:`cancel`.
+    """
+
+    def __init__(self, *, job_channel: bool = False) -> None:
         self._lock = threading.Lock()
         self._executor: ProcessPoolExecutor | None = None
+        self._context = multiprocessing.get_context("spawn")
+        self._job_channel = job_channel
+        self._progress_queue = None
+        self._cancel_job = None
         self._start()
 
     def _start(self) -> None:
@@ -79,11 +114,15 @@ class ComputeWorker:
         only for the spawn itself (max_workers=1: later submits spawn nothing), so a Ctrl-C is
         never lost while maps are submitted.
         """
+        if self._job_channel:
+            # New ones for each process: a queue whose writer was killed may be corrupt.
+            self._progress_queue = self._context.Queue()
+            self._cancel_job = self._context.Value("q", 0, lock=False)
         self._executor = ProcessPoolExecutor(
             max_workers=1,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_exit_with_parent,
-            initargs=(os.getpid(),),
+            mp_context=self._context,
+            initializer=_init_worker,
+            initargs=(os.getpid(), self._progress_queue, self._cancel_job),
         )
         with _sigint_ignored():
             self._executor.submit(int)  # spawns the process
@@ -103,6 +142,37 @@ class ComputeWorker:
                 self._executor.shutdown(wait=False, cancel_futures=True)
                 self._start()
                 return self._executor.submit(function, *args)
+
+    def cancel(self, job_id: int) -> None:
+        """Ask the worker to stop job ``job_id`` at its next check (a job channel is needed)."""
+        with self._lock:
+            if self._cancel_job is not None:
+                self._cancel_job.value = job_id
+
+    def progress_reports(self) -> list:
+        """The ``(job_id, report)`` pairs the worker sent since the last call (never blocks)."""
+        with self._lock:
+            queue = self._progress_queue
+        reports = []
+        while queue is not None:
+            try:
+                reports.append(queue.get_nowait())
+            except (Empty, OSError, EOFError, ValueError):  # empty, or a replaced worker's
+                break
+        return reports
+
+    def replace(self) -> None:
+        """Kill the worker process now and start a new one: what runs or waits in the old one
+        fails with ``BrokenProcessPool``. For a job that does not stop when asked."""
+        with self._lock:
+            if self._executor is None:
+                return
+            old = self._executor
+            processes = list((getattr(old, "_processes", None) or {}).values())
+            for process in processes:
+                process.kill()
+            old.shutdown(wait=False, cancel_futures=True)
+            self._start()
 
     def process_ids(self) -> list[int]:
         """PIDs of the live worker processes (for tests and diagnostics)."""

@@ -1,0 +1,184 @@
+"""What runs inside the worker process: error maps (with progress and cancel) and pose batches.
+
+No rclpy here: the worker only computes. Replies are built as flat ``array.array`` columns,
+which pickle as one block each and which rclpy's generated setters and converters take as they
+are (a buffer copy, no per-element work), so the node's executor thread never touches a
+per-pose Python object.
+
+A map job numbered ``job_id > 0`` reports its progress through the worker's job channel (see
+:func:`.workers.report_progress`) and stops between chunks once the node asks to cancel it
+(:func:`.workers.cancel_requested`), raising :class:`MapCanceledError`. Chunks are sized so that one
+takes about :data:`CHUNK_SECONDS`, whatever the method costs per pose: that bounds how long a
+cancel waits.
+"""
+
+from __future__ import annotations
+
+import array
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..accuracy import PoseErrors, RobotDesign, local_max_errors
+from ..maps import ErrorMap, compute_error_map
+from ..maps.error_map import CHUNK_POSES
+from . import workers
+
+#: Target duration of one map chunk [s]: the longest a cancel waits for the next check.
+CHUNK_SECONDS = 0.05
+#: Size of a map's first chunk per method [poses], before its rate is known: small enough to
+#: take well under CHUNK_SECONDS on this machine's slowest case of that method.
+FIRST_CHUNK_POSES = {"corners": 5_000, "edges": 200, "auto": 200, "exhaustive": 4}
+#: Least time between two progress reports of a map job [s] (the node forwards at 5 Hz).
+REPORT_PERIOD = 0.1
+
+
+class MapCanceledError(Exception):
+    """The node canceled this map job; raised between two chunks."""
+
+
+@dataclass
+class MapReply:
+    """A map and its two colour images (rgb8 rows, north up), built in the worker."""
+
+    error_map: ErrorMap
+    images: dict[str, tuple[int, int, bytes]]  # name -> (height, width, rgb8 bytes)
+
+
+@dataclass
+class MapProgress:
+    """One progress report of a map job (SI units)."""
+
+    poses_done: int
+    n_poses: int
+    worst_position_error: float  # [m] over the OK poses so far, NaN if none
+    worst_orientation_error: float  # [rad]
+    seconds_elapsed: float
+    seconds_left: float  # NaN while unknown
+
+
+class _MapTracker:
+    """``on_chunk`` of :func:`compute_error_map`: running maxima, reports, cancel, chunk sizes."""
+
+    def __init__(self, job_id: int) -> None:
+        self.job_id = job_id
+        self.started = self.chunk_started = time.perf_counter()
+        self.last_report = -float("inf")
+        self.worst_position = self.worst_orientation = float("nan")
+
+    def __call__(self, result: PoseErrors, done: int, total: int) -> int:
+        now = time.perf_counter()
+        chunk_seconds, self.chunk_started = now - self.chunk_started, now
+        # fmax ignores NaN (not-OK poses) and gives NaN only when everything is NaN.
+        self.worst_position = float(
+            np.fmax.reduce(result.max_position_error, initial=self.worst_position)
+        )
+        self.worst_orientation = float(
+            np.fmax.reduce(result.max_orientation_error, initial=self.worst_orientation)
+        )
+        if now - self.last_report >= REPORT_PERIOD or done >= total:
+            self.last_report = now
+            elapsed = now - self.started
+            left = elapsed * (total - done) / done if done else float("nan")
+            workers.report_progress(
+                self.job_id,
+                MapProgress(
+                    done, total, self.worst_position, self.worst_orientation, elapsed, left
+                ),
+            )
+        if workers.cancel_requested(self.job_id):
+            raise MapCanceledError(f"map job {self.job_id} canceled after {done} of {total} poses")
+        rate = len(result) / max(chunk_seconds, 1e-6)
+        return int(min(max(rate * CHUNK_SECONDS, 1), CHUNK_POSES))
+
+
+def map_in_worker(
+    design: RobotDesign, phi: float, step: float, method: str, edge_points: int, job_id: int = 0
+) -> MapReply:
+    """The error map and its images. ``job_id > 0``: with progress reports and cancel checks
+    (chunks of about :data:`CHUNK_SECONDS`); 0: in the map's default chunks, no reports."""
+    from ..plots import colour_image
+
+    if job_id:
+        tracker = _MapTracker(job_id)
+        if workers.cancel_requested(job_id):
+            raise MapCanceledError(f"map job {job_id} canceled before it started")
+        error_map = compute_error_map(
+            design,
+            phi,
+            step,
+            method,
+            edge_points,
+            chunk_poses=FIRST_CHUNK_POSES.get(method, 16),
+            on_chunk=tracker,
+        )
+    else:
+        error_map = compute_error_map(design, phi, step, method, edge_points)
+    images = {}
+    for name, grid, cmap in (
+        ("position", error_map.max_position_error, "viridis"),
+        ("orientation", error_map.max_orientation_error, "magma"),
+    ):
+        pixels = colour_image(grid, cmap)
+        images[name] = (pixels.shape[0], pixels.shape[1], pixels.tobytes())
+    return MapReply(error_map, images)
+
+
+def _column(values: np.ndarray, typecode: str) -> array.array:
+    """``values`` flattened into an ``array.array`` of ``typecode`` (one buffer copy)."""
+    column = array.array(typecode)
+    column.frombytes(np.ascontiguousarray(values, dtype=_DTYPES[typecode]).tobytes())
+    return column
+
+
+_DTYPES = {"d": np.float64, "B": np.uint8, "I": np.uint32}
+
+
+@dataclass
+class BatchColumns:
+    """The columns of a ``ComputePoseErrors`` reply, field name -> value, ready to assign."""
+
+    fields: dict
+    n_poses: int
+
+
+def batch_in_worker(
+    design: RobotDesign, poses: np.ndarray, method: str, edge_points: int
+) -> BatchColumns:
+    """The core's result for ``poses`` (N, 3) as the reply's columns (see ComputePoseErrors)."""
+    errors = local_max_errors(design, poses, method, edge_points)
+    detail_poses = np.array(sorted(errors.details), dtype=np.uint32)
+    fields = {
+        "method": errors.method,
+        "x": _column(errors.poses[:, 0], "d"),
+        "y": _column(errors.poses[:, 1], "d"),
+        "phi": _column(errors.poses[:, 2], "d"),
+        "max_position_error": _column(errors.max_position_error, "d"),
+        "max_orientation_error": _column(errors.max_orientation_error, "d"),
+        "status": _column(errors.status, "B"),
+        "detail_poses": _column(detail_poses, "I"),
+        "details": [errors.details[int(index)] for index in detail_poses],
+        "position_method": _column(errors.position_method, "B"),
+        "orientation_method": _column(errors.orientation_method, "B"),
+        "nominal_joints": _column(errors.nominal_joints, "d"),
+        "position_worst_joint_errors": _column(errors.position_worst_joint_errors, "d"),
+        "orientation_worst_joint_errors": _column(errors.orientation_worst_joint_errors, "d"),
+        "min_singularity_measure": _column(errors.min_type2_measure, "d"),
+    }
+    return BatchColumns(fields, len(errors))
+
+
+def warm_up(design: RobotDesign, edge_points: int) -> None:
+    """Load in the worker what a map's first chunk would otherwise wait for (the compiled
+    kernels, matplotlib), so that a goal's first chunk is as short as the others and a cancel
+    is never stuck behind seconds of imports."""
+    from ..accuracy import select_backend
+    from ..accuracy.methods import COMPILED_METHODS
+    from ..plots import colour_image
+
+    colour_image(np.zeros((2, 2)), "viridis")
+    poses = np.zeros((4, 3))
+    for method in COMPILED_METHODS:
+        backend = select_backend(method).NAME  # poses unknown: the compiled one, if any
+        local_max_errors(design, poses, method, edge_points, backend=backend)
