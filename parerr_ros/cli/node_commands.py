@@ -12,6 +12,7 @@ from pathlib import Path
 from ..accuracy import METHODS
 
 DEFAULT_SERVICE = "/parerr/compute_error_map"
+DEFAULT_ACTION = "/parerr/error_map"
 
 
 def add_commands(commands) -> dict:
@@ -32,14 +33,29 @@ def add_commands(commands) -> dict:
         help="error method; empty = the node's default",
     )
     call.add_argument(
-        "--service", default=DEFAULT_SERVICE, help=f"service name (default {DEFAULT_SERVICE})"
+        "--action",
+        default=DEFAULT_ACTION,
+        help=f"error-map action name (default {DEFAULT_ACTION}): progress bar, Ctrl-C cancels",
     )
-    call.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the service")
+    call.add_argument(
+        "--service",
+        help=f"call this compute_error_map service instead of the action (e.g. "
+        f"{DEFAULT_SERVICE}: no progress, no cancel)",
+    )
+    call.add_argument(
+        "--timeout", type=float, default=10.0, help="seconds to wait for the action or service"
+    )
     call.add_argument("--out", type=Path, help="folder for errors.npz and summary.json")
     call.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
     call.add_argument("--png", action="store_true", help="also draw OUT/map.png (needs --out)")
     call.add_argument(
-        "--robot", help="design the node runs, for the picture's singular loci (default: by name)"
+        "--robot",
+        help="design the node runs (built-in name or YAML file), for the picture's workspace "
+        "and singular loci; default: the node's robot parameter, checked before the map is "
+        "computed",
+    )
+    call.add_argument(
+        "--force", action="store_true", help="replace files that exist in --out (default: refuse)"
     )
 
     return {"call-map": cmd_call_map}
@@ -47,33 +63,79 @@ def add_commands(commands) -> dict:
 
 def cmd_call_map(args, parser) -> int:
     import rclpy
+    from action_msgs.msg import GoalStatus
+    from rclpy.signals import SignalHandlerOptions
 
     from parerr_msgs.srv import ComputeErrorMap
 
-    from ..accuracy import load_design
     from ..ros.conversions import error_map_from_response
-    from .output import format_map_summary, print_summary, save_map_outputs
+    from .map_goal import GoalInterruptedError, run_map_goal
+    from .output import (
+        check_new_outputs,
+        format_map_summary,
+        load_design_warned,
+        map_output_paths,
+        print_summary,
+        save_map_outputs,
+    )
+    from .progress import ProgressBar
 
     if args.png and args.out is None:
         parser.error("--png needs --out DIR")
+    if args.out is not None:
+        check_new_outputs(map_output_paths(args.out, args.png), args.force)
+    # The design only matters for the picture (workspace, loci); the grids come from the node.
+    design = load_design_warned(args.robot) if args.png and args.robot else None
     request = ComputeErrorMap.Request()
     request.phi = args.phi if args.phi is not None else math.radians(args.phi_deg)
     request.resolution = args.resolution
     request.method = args.method
-    rclpy.init()
+    # No rclpy signal handlers: Ctrl-C raises KeyboardInterrupt with the context still up, so
+    # the goal can be canceled before exiting.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    name = args.service or args.action
     try:
         node = rclpy.create_node("parerr_call_map")
-        client = node.create_client(ComputeErrorMap, args.service)
-        if not client.wait_for_service(timeout_sec=args.timeout):
+        if args.service:
+            client = node.create_client(ComputeErrorMap, args.service)
+            available = client.wait_for_service(timeout_sec=args.timeout)
+        else:
+            from rclpy.action import ActionClient
+
+            from parerr_msgs.action import ComputeErrorMap as MapAction
+
+            available = ActionClient(node, MapAction, args.action).wait_for_server(args.timeout)
+        if not available:
             print(
-                f"parerr: service {args.service} not available after {args.timeout} s "
-                "(is parerr_node running, same ROS_DOMAIN_ID?)",
+                f"parerr: {'service' if args.service else 'action'} {name} not available after "
+                f"{args.timeout} s (is parerr_node running, same ROS_DOMAIN_ID?)",
                 file=sys.stderr,
             )
             return 1
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future)
-        response = future.result()
+        if args.png and design is None:  # before the map is computed, not after
+            design = _node_design(node, name, args.timeout, load_design_warned)
+            if design is None:
+                return 2
+        if args.service:
+            future = client.call_async(request)
+            rclpy.spin_until_future_complete(node, future)
+            response = future.result()
+        else:
+            goal = MapAction.Goal(
+                phi=request.phi, resolution=request.resolution, method=request.method
+            )
+            with ProgressBar("error map") as bar:
+                status, response = run_map_goal(node, args.action, goal, args.timeout, bar)
+            if response is None:
+                print(f"parerr: map goal rejected by {args.action}", file=sys.stderr)
+                return 1
+            if status == GoalStatus.STATUS_CANCELED:
+                print("parerr: map goal canceled by the node", file=sys.stderr)
+                return 1
+    except GoalInterruptedError as interrupted:
+        state = "canceled" if interrupted.canceled else "cancel not confirmed"
+        print(f"parerr: interrupted; map goal {state}", file=sys.stderr)
+        return 130
     except KeyboardInterrupt:
         return 130
     finally:
@@ -85,8 +147,41 @@ def cmd_call_map(args, parser) -> int:
     summary = error_map.summary()
     written = []
     if args.out is not None:
-        # The design only matters for the picture's loci; the grids come from the node.
-        design = load_design(args.robot or response.robot) if args.png else None
-        written = save_map_outputs(error_map, summary, design, args.out, args.png)
+        written = save_map_outputs(error_map, summary, design, args.out, args.png, args.force)
     print_summary(summary, args.json, format_map_summary(summary), written)
     return 0
+
+
+def _node_design(node, service: str, timeout: float, load):
+    """The design named by the ``robot`` parameter of the node that offers ``service``,
+    loaded here; None (with one line on stderr saying to pass --robot) if it cannot be."""
+    from rcl_interfaces.srv import GetParameters
+
+    from ..accuracy import DesignError
+
+    owner = service.rsplit("/", 1)[0] or "/"
+    client = node.create_client(GetParameters, f"{owner}/get_parameters")
+    value = None
+    if client.wait_for_service(timeout_sec=timeout):
+        future = client.call_async(GetParameters.Request(names=["robot"]))
+        import rclpy
+
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+        if future.done() and future.result() is not None and future.result().values:
+            value = future.result().values[0].string_value or None
+    if value is None:
+        print(
+            f"parerr: --png: could not read the robot parameter of {owner}; "
+            "pass --robot NAME_OR_FILE (the design the node runs)",
+            file=sys.stderr,
+        )
+        return None
+    try:
+        return load(value)
+    except DesignError as error:
+        print(
+            f"parerr: --png: the node's design {value!r} cannot be loaded here "
+            f"({error.one_line()}); pass --robot FILE (the design the node runs)",
+            file=sys.stderr,
+        )
+        return None
