@@ -142,6 +142,17 @@ class BatchColumns:
     fields: dict
     n_poses: int
 
+    def fill(self, response, stamp, elapsed: float):
+        """Assign the columns to a ``ComputePoseErrors.Response`` (success, header stamp,
+        total time); ``array.array`` values are taken as they are, no per-pose work."""
+        for name, value in self.fields.items():
+            setattr(response, name, value)
+        response.header.stamp = stamp
+        response.computation_time = elapsed
+        response.success = True
+        response.message = f"{self.n_poses} poses in {elapsed:.3f} s"
+        return response
+
 
 def batch_in_worker(
     design: RobotDesign, poses: np.ndarray, method: str, edge_points: int
