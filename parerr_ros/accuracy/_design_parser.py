@@ -220,3 +220,64 @@ def parse_analysis(
         else:
             check.fail(path, "unknown analysis setting")
     return fields
+
+
+# ---------------------------------------------------------------------------- plausibility
+
+#: Largest plausible length in a design [m]: a planar stage this big is more likely a design
+#: written in mm.
+PLAUSIBLE_LENGTH = 10.0
+#: Largest plausible orientation magnitude [rad]: a value beyond one turn is more likely degrees.
+PLAUSIBLE_ANGLE = 2.0 * math.pi
+
+
+def unit_warnings(data: Any) -> list[tuple[str, str]]:
+    """Values of a design mapping that are valid but implausible in SI units, as
+    ``(field path, reason)``: orientations beyond 2π (degrees given as radians?) and lengths
+    beyond :data:`PLAUSIBLE_LENGTH` (millimetres given as metres?). Never raises; fields that
+    are missing or malformed are left to the checks above."""
+    found: list[tuple[str, str]] = []
+    if not isinstance(data, Mapping):
+        return found
+
+    def numbers(value, path):
+        if isinstance(value, bool):
+            return
+        if isinstance(value, int | float):
+            if math.isfinite(value):
+                yield path, float(value)
+        elif isinstance(value, list) and len(value) <= 64:
+            for index, item in enumerate(value):
+                yield from numbers(item, f"{path}[{index}]")
+
+    def lengths(path, value):
+        for where, number in numbers(value, path):
+            if abs(number) > PLAUSIBLE_LENGTH:
+                found.append(
+                    (
+                        where,
+                        f"{number:g} m is over {PLAUSIBLE_LENGTH:g} m: lengths are in metres "
+                        "(was the design written in mm?)",
+                    )
+                )
+
+    orientations = data.get("orientations")
+    for where, number in numbers(orientations if isinstance(orientations, list) else [], ""):
+        if abs(number) > PLAUSIBLE_ANGLE:
+            found.append(
+                (
+                    f"orientations{where}",
+                    f"{number:g} rad is over 2π: orientations are in radians "
+                    f"({number:g} degrees is {math.radians(number):.6g} rad)",
+                )
+            )
+    legs = data.get("legs")
+    for index, leg in enumerate(legs if isinstance(legs, list) else []):
+        if isinstance(leg, Mapping):
+            for key in ("base", "platform", "link_length", "proximal_length", "distal_length"):
+                lengths(f"legs[{index}].{key}", leg.get(key))
+    workspace = data.get("workspace")
+    if isinstance(workspace, Mapping):
+        for key in ("center", "radius", "lower", "upper", "vertices"):
+            lengths(f"workspace.{key}", workspace.get(key))
+    return found

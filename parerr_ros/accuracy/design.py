@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,8 +55,9 @@ from ._design_parser import (
     parse_legs,
     parse_orientations,
     parse_workspace,
+    unit_warnings,
 )
-from .field_check import FieldCheck, FieldProblemsError, key_text, short_repr
+from .field_check import FieldCheck, FieldProblemsError, key_text, leg_note, short_repr
 from .legs import LegGeometry
 from .workspace import Workspace
 
@@ -67,6 +69,17 @@ MAX_EDGE_POINTS = 201
 
 #: Largest design file :func:`load_design` reads [bytes]; larger files are refused unread.
 MAX_DESIGN_FILE_BYTES = 1_000_000
+
+
+class DesignWarning(UserWarning):
+    """A design value that is valid but implausible in SI units (an orientation over 2π, a
+    length over 10 m), issued with :func:`warnings.warn` by :func:`design_from_mapping`:
+    ``path`` is the field path, ``reason`` says why, ``source`` names the design."""
+
+    def __init__(self, path: str, reason: str, source: str = "design"):
+        self.path, self.reason, self.source = path, reason, source
+        self.where = leg_note(path)  # the field as a caller names it (a study: base: ...)
+        super().__init__(f"{source}: {leg_note(path)}: {reason}")
 
 
 class DesignError(FieldProblemsError):
@@ -145,6 +158,10 @@ class RobotDesign:
 def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
     """Validate a parsed design mapping and build a :class:`RobotDesign`.
 
+    Values that are valid but implausible in SI units (orientations beyond
+    ``PLAUSIBLE_ANGLE`` = 2π rad, lengths beyond ``PLAUSIBLE_LENGTH`` = 10 m) are issued as
+    :class:`DesignWarning` (``warnings.warn``), one per field; the design is still built.
+
     Raises:
         DesignError: listing every problem found (field path and reason).
     """
@@ -176,6 +193,8 @@ def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
 
     if check.problems:
         raise DesignError(check.problems, source)
+    for path, reason in unit_warnings(data):
+        warnings.warn(DesignWarning(path, reason, source), stacklevel=2)
     return RobotDesign(
         name=name,
         legs=tuple(legs),

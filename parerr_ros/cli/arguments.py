@@ -43,3 +43,12 @@ def phi_of(args: argparse.Namespace) -> float | None:
     if args.phi is not None:
         return args.phi
     return math.radians(args.phi_deg) if args.phi_deg is not None else None
+
+
+def add_force_option(parser: argparse.ArgumentParser) -> None:
+    """``--force``: the one way to let a command replace files that exist."""
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace output files that already exist (default: refuse, before any work)",
+    )

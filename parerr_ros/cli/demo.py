@@ -26,12 +26,27 @@ def add_commands(commands) -> dict:
     """Add demo to the ``parerr`` sub-parsers."""
     demo = commands.add_parser("demo", help="run parerr_node with a demo publisher (make run)")
     demo.add_argument("--params", type=Path, default=Path("config/parerr.yaml"), help="params file")
-    demo.add_argument("--log", type=Path, default=Path("out/demo.mcap"), help="MCAP log to write")
+    demo.add_argument(
+        "--log",
+        type=Path,
+        default=Path("out/demo.mcap"),
+        help="MCAP log to write (refused if it exists, unless --force)",
+    )
     demo.add_argument("--map-resolution", type=float, default=0.005, help="map grid step [m]")
+    demo.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --log file (default: refuse before starting the node)",
+    )
     return {"demo": cmd_demo}
 
 
 def cmd_demo(args, parser) -> int:
+    from .output import check_new_outputs
+
+    if not args.params.is_file():
+        parser.error(f"--params {args.params}: no such file")
+    check_new_outputs([args.log], args.force)  # before the node starts: nothing to undo
     import signal
     import subprocess
     import threading
@@ -47,10 +62,8 @@ def cmd_demo(args, parser) -> int:
     from .log_commands import print_log_info
     from .output import format_map_summary
 
-    if not args.params.is_file():
-        parser.error(f"--params {args.params}: no such file")
     if args.log.exists():
-        args.log.unlink()  # the demo's own log, rewritten on every run
+        args.log.unlink()  # --force: the node never overwrites a log itself
     node_command = [
         str(Path(sys.executable).parent / "parerr_node"),
         "--ros-args",

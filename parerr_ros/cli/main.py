@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import sys
 from collections.abc import Callable
 
@@ -56,9 +57,22 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+#: Exit status when the reader of stdout went away (``parerr ... | head``): 128 + SIGPIPE,
+#: what a shell reports for a command that SIGPIPE ended.
+EXIT_BROKEN_PIPE = 141
+
+
 def run() -> None:
     """The console script: :func:`main`, then exit with its code."""
-    code = main()
+    try:
+        code = main()
+        sys.stdout.flush()  # inside the try: a closed pipe shows here at the latest
+    except BrokenPipeError:
+        # The reader stopped reading (head, less quit): not an error of ours. Point stdout at
+        # /dev/null so the interpreter's own flush at exit cannot raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        code = EXIT_BROKEN_PIPE
     # The interpreter's last garbage collection at exit walks every object still alive
     # (numba's type registries alone: 0.2-0.5 s after a map, measured); the command's outputs
     # are written and closed by now, so leave them out of it.

@@ -12,11 +12,21 @@ import numpy as np
 
 from ..accuracy import Status, builtin_robots, load_design, local_max_errors
 from ..maps import compute_error_map
-from .arguments import DEFAULT_MAP_STEP, add_phi_options, add_robot_options, phi_of
+from .arguments import (
+    DEFAULT_MAP_STEP,
+    add_force_option,
+    add_phi_options,
+    add_robot_options,
+    phi_of,
+)
 from .output import (
+    check_new_outputs,
     format_map_summary,
     format_pose_text,
     joint_text,
+    load_design_warned,
+    map_output_paths,
+    new_outputs,
     print_summary,
     save_map_outputs,
 )
@@ -35,7 +45,7 @@ def add_commands(commands) -> dict:
         "--poses",
         type=Path,
         metavar="CSV",
-        help="CSV file with header columns x,y,phi_deg (x, y in m, phi in degrees); "
+        help="CSV file with header columns x, y [m] and one of phi [rad] or phi_deg [degrees]; "
         "writes one JSON object per line",
     )
     pose.add_argument("--json", action="store_true", help="print JSON (SI units) instead of text")
@@ -61,6 +71,7 @@ def add_commands(commands) -> dict:
         help="also draw OUT/map.png: contour maps of both errors with the workspace boundary "
         "and singular loci",
     )
+    add_force_option(error_map)
 
     compare = commands.add_parser(
         "compare",
@@ -86,6 +97,7 @@ def add_commands(commands) -> dict:
     compare.add_argument(
         "--json", action="store_true", help="print the comparison as JSON (SI units)"
     )
+    add_force_option(compare)
 
     return {"robots": cmd_robots, "pose": cmd_pose, "map": cmd_map, "compare": cmd_compare}
 
@@ -105,7 +117,7 @@ def cmd_robots(args, parser) -> int:
 
 
 def cmd_pose(args, parser) -> int:
-    design = load_design(args.robot)
+    design = load_design_warned(args.robot)
     if args.poses is not None:
         poses = _read_poses_csv(args.poses, parser)
         result = local_max_errors(design, poses, args.method, args.edge_points)
@@ -122,14 +134,29 @@ def cmd_pose(args, parser) -> int:
         print(json.dumps(result.record(0), indent=2))
     else:
         print(format_pose_text(design, result, 0))
+    if result.status[0] == Status.UNREACHABLE:
+        print(f"parerr: {reach_hint(design, args.x, args.y)}", file=sys.stderr)
     return 0 if result.status[0] == Status.OK else 1
+
+
+def reach_hint(design, x: float, y: float) -> str:
+    """Where the design works, for a pose it cannot reach: its workspace's extent [m]."""
+    lower, upper = design.workspace.bounds()
+    inside = bool(design.workspace.contains(np.array([[x, y]]))[0])
+    where = "inside the design's workspace" if inside else "outside the design's workspace"
+    return (
+        f"the pose (x = {x:.6g} m, y = {y:.6g} m) is outside the region {design.name} can "
+        f"reach ({where}: {design.workspace.describe()}, x from {lower[0]:.4g} to "
+        f"{upper[0]:.4g} m, y from {lower[1]:.4g} to {upper[1]:.4g} m; positions are in metres)"
+    )
 
 
 def cmd_map(args, parser) -> int:
     design, phi = _map_arguments(args, parser)
+    check_new_outputs(map_output_paths(args.out, args.png), args.force)  # before the work
     error_map = _compute_map(args, design, phi)
     summary = error_map.summary()
-    written = save_map_outputs(error_map, summary, design, args.out, args.png)
+    written = save_map_outputs(error_map, summary, design, args.out, args.png, args.force)
     print_summary(summary, args.json, format_map_summary(summary), written)
     return 0
 
@@ -138,26 +165,28 @@ def _map_arguments(args, parser):
     """The design and phi [rad] of a map command, with its --step checked."""
     if not (math.isfinite(args.step) and args.step > 0):
         parser.error(f"--step must be a positive number of metres (got {args.step})")
-    return load_design(args.robot), phi_of(args)
+    return load_design_warned(args.robot), phi_of(args)
 
 
 def cmd_compare(args, parser) -> int:
     from ..maps import compare_summary, format_comparison, index_map
 
     design, phi = _map_arguments(args, parser)
+    written = []
+    if args.out is not None:
+        written = [args.out / name for name in ("compare.png", "compare.json", "compare.npz")]
+        check_new_outputs(written, args.force)  # before the work
     error_map = _compute_map(args, design, phi)
     indices = index_map(error_map, design)
     summary = compare_summary(indices)
     summary["method"] = error_map.method
-    written = []
     if args.out is not None:
         from ..plots import save_compare_png
 
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "compare.json").write_text(json.dumps(summary, indent=2) + "\n")
-        indices.save(args.out / "compare.npz")
-        save_compare_png(indices, design, args.out / "compare.png")
-        written = [args.out / name for name in ("compare.png", "compare.json", "compare.npz")]
+        with new_outputs(written, args.force) as (png, summary_json, grids):
+            summary_json.write_text(json.dumps(summary, indent=2) + "\n")
+            indices.save(grids)
+            save_compare_png(indices, design, png)
     print_summary(summary, args.json, format_comparison(summary), written)
     return 0
 
@@ -185,24 +214,34 @@ def _compute_map(args, design, phi):
 
 
 def _read_poses_csv(path: Path, parser) -> np.ndarray:
-    """Poses (N, 3) from a CSV with columns x [m], y [m], phi_deg [degrees]."""
+    """Poses (N, 3) [m, m, rad] from a CSV with columns x [m], y [m] and exactly one of
+    phi [rad] or phi_deg [degrees]."""
     try:
         with path.open(newline="") as handle:
             reader = csv.DictReader(handle)
-            missing = {"x", "y", "phi_deg"} - set(reader.fieldnames or [])
-            if missing:
-                parser.error(
-                    f"{path}: missing column(s) {', '.join(sorted(missing))} (need x,y,phi_deg)"
+            columns = set(reader.fieldnames or [])
+            angles = sorted({"phi", "phi_deg"} & columns)
+            missing = {"x", "y"} - columns
+            if missing or len(angles) != 1:
+                need = "need x, y and one of phi [rad] or phi_deg [degrees]"
+                found = ", ".join(reader.fieldnames or []) or "none"
+                what = (
+                    f"missing column(s) {', '.join(sorted(missing))}"
+                    if missing
+                    else "both phi and phi_deg given"
+                    if angles
+                    else "no orientation column"
                 )
+                parser.error(f"{path}: {what} ({need}; columns found: {found})")
+            keys = ("x", "y", angles[0])
             rows = []
             for line, row in enumerate(reader, start=2):
-                rows.append(
-                    [_csv_float(row[key], path, line, key, parser) for key in ("x", "y", "phi_deg")]
-                )
+                rows.append([_csv_float(row[key], path, line, key, parser) for key in keys])
     except OSError as error:
         parser.error(f"cannot read {path}: {error}")
     poses = np.array(rows, dtype=float).reshape(-1, 3)
-    poses[:, 2] = np.radians(poses[:, 2])
+    if angles[0] == "phi_deg":
+        poses[:, 2] = np.radians(poses[:, 2])
     return poses
 
 

@@ -5,10 +5,30 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 from ..accuracy import Status, units
+
+
+def load_design_warned(name_or_path):
+    """:func:`~parerr_ros.accuracy.load_design`, with each implausible value it warns about
+    (:class:`~parerr_ros.accuracy.DesignWarning`) printed on stderr as one line."""
+    from ..accuracy import DesignWarning, load_design
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DesignWarning)
+        design = load_design(name_or_path)
+    for warning in caught:
+        if isinstance(warning.message, DesignWarning):
+            print(f"parerr: warning: {warning.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
+    return design
 
 
 def print_summary(summary: dict, as_json: bool, text: str, written: list[Path]) -> None:
@@ -21,18 +41,29 @@ def print_summary(summary: dict, as_json: bool, text: str, written: list[Path]) 
         print("wrote " + ", ".join(str(path) for path in written))
 
 
-def save_map_outputs(error_map, summary: dict, design, out: Path, png: bool) -> list[Path]:
-    """Write ``errors.npz``, ``summary.json`` and, with ``png``, ``map.png`` into ``out``."""
-    out.mkdir(parents=True, exist_ok=True)
-    error_map.save(out / "errors.npz")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    written = [out / "errors.npz", out / "summary.json"]
-    if png:
-        from ..plots import save_map_png  # matplotlib only when a picture is wanted
+#: Files a map command writes into its --out folder (map.png only with --png).
+MAP_FILES = ("errors.npz", "summary.json")
 
-        save_map_png(error_map, design, out / "map.png")
-        written.append(out / "map.png")
-    return written
+
+def map_output_paths(out: Path, png: bool) -> list[Path]:
+    """The files :func:`save_map_outputs` writes into ``out``, to check before computing."""
+    return [out / name for name in (*MAP_FILES, *(("map.png",) if png else ()))]
+
+
+def save_map_outputs(
+    error_map, summary: dict, design, out: Path, png: bool, force: bool = False
+) -> list[Path]:
+    """Write ``errors.npz``, ``summary.json`` and, with ``png``, ``map.png`` into ``out``: all
+    of them or none (:func:`new_outputs`); an existing file only with ``force``."""
+    paths = map_output_paths(out, png)
+    with new_outputs(paths, force) as temporary:
+        error_map.save(temporary[0])
+        temporary[1].write_text(json.dumps(summary, indent=2) + "\n")
+        if png:
+            from ..plots import save_map_png  # matplotlib only when a picture is wanted
+
+            save_map_png(error_map, design, temporary[2])
+    return paths
 
 
 def joint_text(value: float, unit: str) -> str:
@@ -109,10 +140,25 @@ class OutputExistsError(ValueError):
     """A command would overwrite a user's file; raised before anything is computed or written."""
 
 
+class OutputWriteError(ValueError):
+    """An output cannot be written (a folder that is a file, no permission, disk full): one
+    line naming the path and the reason; nothing partial is left behind."""
+
+
 def check_new_outputs(paths, force: bool) -> None:
-    """Refuse (``OutputExistsError``, naming the files) when any of ``paths`` exists and
-    ``force`` is not set; called before the work, so a refusal costs the user nothing."""
+    """Refuse when any of ``paths`` exists and ``force`` is not set (``OutputExistsError``,
+    naming the files), or when a path cannot be a file (``OutputWriteError``: an existing
+    folder in its place, or a parent that is a file). Called before the work, so a refusal
+    costs the user nothing."""
     existing = [str(path) for path in paths if Path(path).exists()]
+    for path in map(Path, paths):
+        if path.is_dir():
+            raise OutputWriteError(f"cannot write {path}: it is a folder")
+        parent = path.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            raise OutputWriteError(f"cannot write {path}: {parent} is not a folder")
     if existing and not force:
         raise OutputExistsError(
             f"would overwrite {', '.join(existing)}: choose another path or pass --force"
@@ -121,23 +167,56 @@ def check_new_outputs(paths, force: bool) -> None:
 
 @contextlib.contextmanager
 def new_output(path: Path, force: bool = False):
-    """Write a file completely or not at all: yields a temporary path beside ``path``; on
-    success it is moved into place (refused if ``path`` appeared meanwhile and ``force`` is
-    not set), on any failure it is removed, so no partial output is left behind."""
-    path = Path(path)
-    check_new_outputs([path], force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    os.close(handle)
-    temporary = Path(temporary)
+    """Write a file completely or not at all: yields a temporary path beside ``path`` (with
+    the same extension, for writers that go by it); on success it is moved into place
+    (refused if ``path`` appeared meanwhile and ``force`` is not set), on any failure it is
+    removed, so no partial output is left behind."""
+    with new_outputs([path], force) as temporary:
+        yield temporary[0]
+
+
+@contextlib.contextmanager
+def new_outputs(paths, force: bool = False):
+    """:func:`new_output` for several files that belong together: yields their temporary
+    paths (in order); all are moved into place only when the block succeeds, none otherwise.
+
+    Raises:
+        OutputExistsError: a path exists (checked first, again when moving) and not ``force``.
+        OutputWriteError: a folder cannot be created or a file cannot be written (the
+            ``OSError``'s reason, one line).
+    """
+    paths = [Path(path) for path in paths]
+    check_new_outputs(paths, force)
+    temporary: list[Path] = []
+    placed: list[Path] = []
     try:
-        yield temporary
-        if force:
-            os.replace(temporary, path)
-        else:
+        for path in paths:
             try:
-                os.link(temporary, path)  # atomic, and fails if the name exists
-            except FileExistsError:
-                raise OutputExistsError(f"would overwrite {path}: pass --force") from None
+                path.parent.mkdir(parents=True, exist_ok=True)
+                handle, name = tempfile.mkstemp(
+                    prefix=f".{path.name}.", suffix=f".part{path.suffix}", dir=path.parent
+                )
+            except OSError as error:
+                raise OutputWriteError(f"cannot write {path}: {error.strerror or error}") from None
+            os.close(handle)
+            temporary.append(Path(name))
+        try:
+            yield temporary
+        except OSError as error:
+            real = {str(t): p for t, p in zip(temporary, paths, strict=True)}
+            where = real.get(str(error.filename), error.filename or paths[0])
+            raise OutputWriteError(f"cannot write {where}: {error.strerror or error}") from None
+        for source, path in zip(temporary, paths, strict=True):
+            if force:
+                os.replace(source, path)
+            else:
+                try:
+                    os.link(source, path)  # atomic, and fails if the name exists
+                except FileExistsError:
+                    for done in placed:  # all or nothing
+                        done.unlink(missing_ok=True)
+                    raise OutputExistsError(f"would overwrite {path}: pass --force") from None
+            placed.append(path)
     finally:
-        temporary.unlink(missing_ok=True)
+        for source in temporary:
+            source.unlink(missing_ok=True)

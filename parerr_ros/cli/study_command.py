@@ -62,6 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--json", action="store_true", help="print summary.json (SI units) instead of text"
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a DIR that holds best.yaml, pareto.png or summary.json but no "
+        "results.parquet of a study (default: refuse; a DIR with this study's table resumes)",
+    )
 
 
 def run(args) -> int:
@@ -76,8 +82,14 @@ def run(args) -> int:
     except StudyError as error:
         print(f"parerr study: {error.source}: {error.one_line()}", file=sys.stderr)
         return 2
+    for warning in spec.warnings:
+        print(f"parerr study: warning: {spec.source}: {warning}", file=sys.stderr)
     if args.workers is not None and args.workers < 1:
         print(f"parerr study: --workers must be >= 1 (got {args.workers})", file=sys.stderr)
+        return 2
+    refusal = _out_refusal(args.out, args.force)
+    if refusal:
+        print(f"parerr study: --out: {refusal}", file=sys.stderr)
         return 2
     try:
         with dask_client(args.scheduler, args.workers) as client:
@@ -94,12 +106,34 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(format_summary(summary))
+        print(format_summary(summary, spec.warnings))
     return 130 if summary["interrupted"] else 0
 
 
-def format_summary(summary: dict) -> str:
-    """Human text: counts, the best and the base design (µm, degrees)."""
+#: What a study writes besides its table; rewritten from the table on every run.
+DERIVED_FILES = ("best.yaml", "pareto.png", "summary.json")
+
+
+def _out_refusal(out: Path, force: bool) -> str | None:
+    """Why the study may not write into ``out`` (None: it may). A folder with a results table
+    is a study to resume (the table's own check refuses another study's); derived files
+    without a table are someone else's, replaced only with ``force``; a file is no folder."""
+    if out.exists() and not out.is_dir():
+        return f"{out} is not a folder"
+    if not out.is_dir() or (out / "results.parquet").exists() or force:
+        return None
+    found = [str(out / name) for name in DERIVED_FILES if (out / name).exists()]
+    if found:
+        return (
+            f"would overwrite {', '.join(found)} (no results.parquet there to resume): "
+            "choose another folder or pass --force"
+        )
+    return None
+
+
+def format_summary(summary: dict, warnings: tuple[str, ...] = ()) -> str:
+    """Human text: counts, the best and the base design (µm, degrees); with no feasible
+    design, the spec's ``warnings`` (implausible units) again, as the likely reason."""
     lines = [
         f"study {summary['study']}: {summary['n_designs']} designs "
         f"({summary['n_evaluated']} evaluated now, {summary['n_skipped']} resumed from the table), "
@@ -128,5 +162,8 @@ def format_summary(summary: dict) -> str:
         )
     if summary["interrupted"]:
         lines.append("interrupted: the outputs cover the finished designs")
+    if not summary["n_feasible"] and warnings:
+        lines.append("no feasible design; the spec has implausible values (SI units: m, rad):")
+        lines += [f"    {warning}" for warning in warnings]
     lines.append("wrote " + ", ".join(summary["files"].values()))
     return "\n".join(lines)

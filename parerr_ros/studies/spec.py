@@ -48,7 +48,9 @@ YAML layout (``config/studies/paper_3prr.yaml`` is a full example)::
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -58,6 +60,7 @@ import numpy as np
 from parerr_ros.accuracy import (
     MAX_DESIGN_FILE_BYTES,
     DesignError,
+    DesignWarning,
     builtin_robots,
     design_from_mapping,
 )
@@ -110,9 +113,30 @@ def study_from_mapping(
 ) -> StudySpec:
     """Validate a parsed study mapping; ``folder`` resolves a relative ``base`` path.
 
+    Values that are valid but implausible in SI units (the base design's, and the required
+    workspace's orientations over 2π or lengths over 10 m) are kept in ``StudySpec.warnings``
+    (field path and reason, one text each), not raised.
+
     Raises:
         StudyError: listing every problem with its field path.
     """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DesignWarning)
+        spec = _study_from_mapping(data, source, folder, default_name)
+    found: list[str] = []
+    for warning in caught:
+        if not isinstance(warning.message, DesignWarning):
+            warnings.warn_explicit(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
+            continue
+        text = warning.message.where + ": " + warning.message.reason
+        if text not in found:
+            found.append(text)
+    return dataclasses.replace(spec, warnings=tuple(found))
+
+
+def _study_from_mapping(data, source, folder, default_name) -> StudySpec:
     check = FieldCheck()
     if not isinstance(data, Mapping):
         raise StudyError([("<root>", "must be a mapping")], source)
@@ -172,7 +196,13 @@ def _read_base(value: Any, folder: Path | None, check: FieldCheck) -> tuple[str,
         return value, {}
     try:
         mapping = load_bounded_yaml(path, max_bytes=MAX_DESIGN_FILE_BYTES)
-        design_from_mapping(mapping, source=str(path))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", DesignWarning)
+            design_from_mapping(mapping, source=str(path))
+        for warning in caught:  # reported by the caller, named as fields of the base
+            if isinstance(warning.message, DesignWarning):
+                warning.message.where = f"base ({value}): {warning.message.path}"
+                warnings.warn(warning.message, stacklevel=1)
     except YamlBoundsError as error:
         check.fail("base", f"cannot read {path}: {error.reason}")
         return value, {}
@@ -196,7 +226,17 @@ def _read_workspace(
     if base:
         trial = {**base, "workspace": region, "orientations": orientations}
         try:
-            design = design_from_mapping(trial)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", DesignWarning)
+                design = design_from_mapping(trial)
+            for warning in caught:  # only what the spec itself sets: the base's came above
+                path = getattr(warning.message, "path", "")
+                if path.startswith("orientations") and "orientations" in value:
+                    warning.message.where = f"workspace.{path}"
+                    warnings.warn(warning.message, stacklevel=1)
+                elif path.startswith("workspace") and "region" in value:
+                    warning.message.where = path.replace("workspace", "workspace.region", 1)
+                    warnings.warn(warning.message, stacklevel=1)
         except DesignError as error:
             for where, reason in error.problems:
                 if where.startswith("workspace"):

@@ -109,6 +109,9 @@ class StudySpec:
     constraints: Constraints
     search: Search
     batch_size: int
+    #: Implausible values (field path: reason), e.g. orientations over 2π; see
+    #: :func:`.spec.study_from_mapping`.
+    warnings: tuple[str, ...] = ()
 
     @property
     def labels(self) -> list[str]:
