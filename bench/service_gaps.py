@@ -1,12 +1,15 @@
-"""Do the services stall the pose stream? The largest gap between pose answers during a call.
+"""Do large calls stall the pose stream? The largest gap between pose answers during each call.
 
-parerr_node runs as its own process; this process sends commanded poses at 100 Hz and, once the
-stream runs, calls ``~/compute_pose_errors`` with a large batch and ``~/compute_error_map`` at a
-fine resolution. For each call it prints the largest gap between consecutive ``PoseError``
-answers while the call was in flight (an undisturbed stream has gaps of 10 ms), the call's own
-time, and passes when every gap is within ``--max-gap`` (default 50 ms).
+parerr_node runs as its own process with its MCAP log on. A second process plays the stage
+controller: it sends commanded poses at 100 Hz and notes when each ``PoseError`` reached it
+(the middleware's receive time, so this process's own executor cannot add gaps). This process
+makes the large calls, each while the stream runs: a 20,000-pose and a 1,000,000-pose
+``~/compute_pose_errors`` batch and a 0.5 mm ``~/compute_error_map`` corners map. For each call
+it prints the largest gap between consecutive answers while the call was in flight (an
+undisturbed stream has gaps of 10 ms), the call's own time, and whether every gap is within
+``--max-gap`` (default 50 ms, the issue's target).
 
-    .venv-jazzy/bin/python bench/service_gaps.py [--runs 3] [--batch 20000] [--resolution 0.0005]
+    .venv-jazzy/bin/python bench/service_gaps.py [--runs 3] [--max-gap 50]
 """
 
 from __future__ import annotations
@@ -17,40 +20,76 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
+BATCHES = (20_000, 1_000_000)
+MAP_RESOLUTION = 0.0005  # [m]
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=3)
-    parser.add_argument("--batch", type=int, default=20_000, help="poses in the batch call")
-    parser.add_argument("--resolution", type=float, default=0.0005, help="map step [m]")
-    parser.add_argument("--max-gap", type=float, default=50.0, help="target [ms]")
-    args = parser.parse_args()
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
+def stream(out: Path) -> int:
+    """The controller process: poses at 100 Hz; answer receive times [ns] to ``out`` on SIGINT."""
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from parerr_msgs.msg import PoseError
+
+    rclpy.init()
+    node = rclpy.create_node("parerr_gaps_stream")
+    answers: list[int] = []
+
+    def on_answer(_raw, info) -> None:
+        answers.append(info.get("received_timestamp") or time.time_ns())
+
+    node.create_subscription(PoseError, "/parerr/pose_error", on_answer, 1000, raw=True)
+    publisher = node.create_publisher(PoseStamped, "/commanded_pose", 1000)
+    stop = threading.Event()
+
+    def publish() -> None:
+        message = PoseStamped()
+        message.pose.orientation.w = 1.0
+        index, next_time = 0, time.monotonic()
+        while not stop.is_set():
+            message.pose.position.x = 0.05 * math.sin(index / 50)
+            publisher.publish(message)
+            index += 1
+            next_time += 0.01
+            time.sleep(max(0.0, next_time - time.monotonic()))
+
+    threading.Thread(target=publish, daemon=True).start()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    stop.set()
+    np.save(out, np.array(answers, dtype=np.int64))
+    return 0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--max-gap", type=float, default=50.0, help="target [ms]")
+    parser.add_argument("--stream", type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if args.stream:
+        return stream(args.stream)
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
     from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 
     rclpy.init()
     node = rclpy.create_node("parerr_gaps")
-    answers: list[int] = []
-    node.create_subscription(
-        PoseError,
-        "/parerr/pose_error",
-        lambda _: answers.append(time.monotonic_ns()),
-        1000,
-        raw=True,
-    )
-    publisher = node.create_publisher(PoseStamped, "/commanded_pose", 1000)
     batch_client = node.create_client(ComputePoseErrors, "/parerr/compute_pose_errors")
     map_client = node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
     executor = SingleThreadedExecutor()
@@ -63,70 +102,65 @@ def main() -> int:
             pass
 
     threading.Thread(target=spin, daemon=True).start()
-    command = [
-        str(Path(sys.executable).parent / "parerr_node"),
-        "--ros-args",
-        "--log-level",
-        "warn",
-    ]
-    process = subprocess.Popen(command)
-    stop = threading.Event()
-
-    def stream() -> None:
-        message = PoseStamped()
-        message.pose.orientation.w = 1.0
-        index = 0
-        while not stop.is_set():
-            message.pose.position.x = 0.05 * math.sin(index / 50)
-            publisher.publish(message)
-            index += 1
-            time.sleep(0.01)
-
-    n = args.batch
-    rng = np.random.default_rng(0)
-    batch = ComputePoseErrors.Request(
-        x=rng.uniform(-0.1, 0.1, n).tolist(),
-        y=rng.uniform(-0.1, 0.1, n).tolist(),
-        phi=[0.0] * n,
-        method="auto",
+    folder = Path(tempfile.mkdtemp(prefix="parerr-gaps-"))
+    bin_dir = Path(sys.executable).parent
+    node_process = subprocess.Popen(
+        [str(bin_dir / "parerr_node"), "--ros-args", "--log-level", "warn"]
+        + ["-p", f"mcap_path:={folder / 'gaps.mcap'}"]
     )
-    fine_map = ComputeErrorMap.Request(phi=0.0, resolution=args.resolution, method="corners")
-    ok = True
+    answers_file = folder / "answers.npy"
+    stream_process = subprocess.Popen([sys.executable, __file__, "--stream", str(answers_file)])
+    rng = np.random.default_rng(0)
+    calls = []
+    for n in BATCHES:
+        request = ComputePoseErrors.Request(method="auto")
+        for name in ("x", "y"):
+            getattr(request, name).frombytes(rng.uniform(-0.1, 0.1, n).tobytes())
+        request.phi.frombytes(np.zeros(n).tobytes())
+        calls.append((f"batch of {n:,} poses", batch_client, request))
+    fine_map = ComputeErrorMap.Request(phi=0.0, resolution=MAP_RESOLUTION, method="corners")
+    calls.append((f"map at {MAP_RESOLUTION * 1e3:g} mm (corners)", map_client, fine_map))
+    windows = []  # (name, run, start ns, end ns, seconds, success)
     try:
         if not (batch_client.wait_for_service(timeout_sec=60) and map_client.wait_for_service(60)):
             print("node did not come up", file=sys.stderr)
             return 2
-        threading.Thread(target=stream, daemon=True).start()
-        time.sleep(2.0)
-        print(
-            f"service gaps: poses at 100 Hz; largest gap between answers during each call "
-            f"(target <= {args.max_gap:g} ms), {args.runs} runs"
-        )
+        time.sleep(5.0)  # the stream process starts, the node's workers warm up
         for run in range(1, args.runs + 1):
-            for name, client, request in (
-                (f"batch of {n} poses", batch_client, batch),
-                (f"map at {args.resolution * 1e3:g} mm (corners)", map_client, fine_map),
-            ):
-                start = time.monotonic_ns()
+            for name, client, request in calls:
+                start = time.time_ns()
                 future = client.call_async(request)
                 while not future.done():
                     time.sleep(0.01)
-                end = time.monotonic_ns()
-                time.sleep(0.1)
-                inside = [t for t in answers if start - 50_000_000 <= t <= end + 50_000_000]
-                gap = max(np.diff(inside), default=0) / 1e6 if len(inside) > 1 else math.inf
-                response = future.result()
-                success = response.success
-                print(
-                    f"  run {run}: {name:32s} answered in {(end - start) / 1e9:6.2f} s "
-                    f"(success {success}); largest pose-answer gap {gap:6.1f} ms"
-                )
-                ok &= success and gap <= args.max_gap
+                end = time.time_ns()
+                windows.append((name, run, start, end, future.result().success))
+                time.sleep(1.0)
     finally:
-        stop.set()
-        process.send_signal(signal.SIGINT)
-        process.wait(timeout=60)
+        stream_process.send_signal(signal.SIGINT)
+        stream_process.wait(timeout=60)
+        node_process.send_signal(signal.SIGINT)
+        node_process.wait(timeout=60)
         rclpy.try_shutdown()
+    answers = np.sort(np.load(answers_file))
+    print(
+        f"service gaps, log on: poses at 100 Hz from a separate process; largest gap between "
+        f"answers during each call (target <= {args.max_gap:g} ms), {args.runs} runs"
+    )
+    ok = True
+    worst: dict[str, list[float]] = {}
+    for name, run, start, end, success in windows:
+        inside = answers[(answers >= start - 50_000_000) & (answers <= end + 50_000_000)]
+        gap = float(np.diff(inside).max()) / 1e6 if len(inside) > 1 else math.inf
+        met = success and gap <= args.max_gap
+        ok &= met
+        worst.setdefault(name, []).append(gap)
+        print(
+            f"  run {run}: {name:28s} answered in {(end - start) / 1e9:6.2f} s "
+            f"(success {success}); largest pose-answer gap {gap:7.1f} ms "
+            f"{'met' if met else 'MISSED'}"
+        )
+    for name, gaps in worst.items():
+        print(f"  {name:28s} largest gap over the runs {min(gaps):.1f}-{max(gaps):.1f} ms")
     print(f"  {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 
