@@ -235,3 +235,47 @@ def test_study_spec_orientations_in_degrees_are_warned_and_hinted():
     assert "orientations are in radians" in text
     assert math.isclose(math.radians(10), 0.174533, rel_tol=1e-5)
     assert "0.174533 rad" in text  # the value the user probably meant
+
+
+def test_call_map_png_against_a_node_running_a_yaml_design(tmp_path):
+    import signal
+
+    mapping = yaml.safe_load(builtin_robots()["paper-3prr"].read_text())
+    mapping["name"] = "my-mixed"  # a name that is no built-in: the old call-map failed on it
+    design = tmp_path / "designs" / "mixed.yaml"
+    design.parent.mkdir()
+    design.write_text(yaml.safe_dump(mapping))
+    node_dir = tmp_path / "node"
+    node_dir.mkdir()
+    env = {**ENV, "ROS_DOMAIN_ID": str(40 + os.getpid() % 50)}
+    node = subprocess.Popen(
+        [str(PARERR.parent / "parerr_node"), "--ros-args", "-p", "robot:=../designs/mixed.yaml"],
+        cwd=node_dir,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        call = [str(PARERR), "call-map", "--service", "/parerr/compute_error_map", "--phi", "0",
+                "--resolution", "0.02", "--png",
+                "--timeout", "60"]  # fmt: skip
+        # from another folder the node's relative path names no file: said before the call
+        elsewhere = subprocess.run(
+            [*call, "--out", str(tmp_path / "a")], cwd=tmp_path, env=env,
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert elsewhere.returncode == 2, elsewhere.stderr
+        assert "--robot" in one_line(elsewhere.stderr)
+        assert not (tmp_path / "a").exists()
+        for cwd, extra, out in ((node_dir, [], "b"), (tmp_path, ["--robot", str(design)], "c")):
+            done = subprocess.run(
+                [*call, "--out", str(tmp_path / out), *extra], cwd=cwd, env=env,
+                capture_output=True, text=True, timeout=120,
+            )  # fmt: skip
+            assert done.returncode == 0, done.stderr
+            assert (tmp_path / out / "map.png").read_bytes()[:4] == b"\x89PNG"
+            summary = json.loads((tmp_path / out / "summary.json").read_text())
+            assert summary["robot"] == "my-mixed"
+    finally:
+        node.send_signal(signal.SIGINT)
+        node.wait(timeout=30)
