@@ -10,6 +10,7 @@ against plain Python loops.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -221,3 +222,209 @@ def test_analysis_stops_when_asked(prr):
     with pytest.raises(PathCanceledError) as raised:
         analyse_path(prr, path.samples, "corners", should_stop=stop, sizer=ChunkSizer(first=4))
     assert 0 < raised.value.done < len(path)
+
+
+# ------------------------------------------------------------------ the ~/check_path action
+
+
+class ActionHarness:
+    """A node serving ``~/check_path`` and a client node, on one executor in a thread.
+
+    ``node`` is the real AccuracyNode when ``real`` is set; otherwise a bare node with the
+    action server alone, whose chunks run on a thread pool instead of the worker process
+    (``delay`` seconds added per chunk, to make a long path).
+    """
+
+    def __init__(self, design=None, delay=0.0, real=False, **parameters):
+        import concurrent.futures
+        import threading
+
+        import rclpy
+        from rclpy.action import ActionClient
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+
+        from parerr_msgs.action import CheckPath
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        if real:
+            from parerr_ros.ros.node import AccuracyNode
+
+            overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+            self.node = AccuracyNode(context=self.context, parameter_overrides=overrides)
+            self.pool = None
+        else:
+            from parerr_ros.ros.path_check import PathCheckServer
+
+            self.node = rclpy.create_node("parerr", context=self.context)
+            self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+
+            def slow_chunk(function, *args):
+                time.sleep(delay)
+                return function(*args)
+
+            self.server = PathCheckServer(
+                self.node,
+                design,
+                "corners",
+                21,
+                parameters.get("position_error_limit", 0.0),
+                parameters.get("orientation_error_limit", 0.0),
+                lambda function, *args: self.pool.submit(slow_chunk, function, *args),
+            )
+        self.tester = rclpy.create_node("path_tester", context=self.context)
+        self.client = ActionClient(self.tester, CheckPath, "/parerr/check_path")
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.tester)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        assert self.client.wait_for_server(timeout_sec=60)
+
+    def send(self, waypoints, step_position, step_orientation, method=""):
+        from parerr_msgs.action import CheckPath
+
+        goal = CheckPath.Goal(
+            max_step_position=step_position, max_step_orientation=step_orientation, method=method
+        )
+        goal.x, goal.y, goal.phi = ([float(v) for v in waypoints[:, k]] for k in range(3))
+        feedback = []
+        future = self.client.send_goal_async(goal, feedback_callback=feedback.append)
+        wait_until(future.done, what="goal response")
+        goal_handle = future.result()
+        assert goal_handle.accepted
+        return goal_handle, feedback
+
+    def result(self, goal_handle, timeout=120.0):
+        future = goal_handle.get_result_async()
+        wait_until(future.done, timeout=timeout, what="result")
+        return future.result()
+
+    def close(self):
+        import rclpy
+
+        self.executor.shutdown(timeout_sec=2.0)
+        if self.pool is None:
+            self.node.close()
+        else:
+            self.server.close()
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        self.node.destroy_node()
+        self.tester.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def wait_until(predicate, timeout=60.0, what=""):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.01)
+
+
+def check_result_against_core(result, design, waypoints, step_position, step_orientation, limits):
+    """Every per-sample column and the summary, against independent computations."""
+    expected, indices = reference_samples(waypoints, step_position, step_orientation)
+    assert result.success, result.message
+    assert result.n_samples == len(expected)
+    assert list(result.waypoint_samples) == indices.tolist()
+    samples = np.column_stack([result.x, result.y, result.phi])
+    np.testing.assert_allclose(samples, expected, rtol=0, atol=1e-15)
+    position, orientation = (
+        np.array(result.max_position_error),
+        np.array(result.max_orientation_error),
+    )
+    status = np.array(result.status)
+    details = dict(zip(result.detail_samples, result.details, strict=True))
+    for index, pose in enumerate(expected):
+        alone = local_max_errors(design, pose[None, :], result.method, backend="numpy")
+        assert status[index] == alone.status[0]
+        assert details.get(index, "") == alone.details.get(0, "")
+        np.testing.assert_allclose(position[index], alone.max_position_error[0], rtol=1e-9)
+        np.testing.assert_allclose(
+            orientation[index], alone.max_orientation_error[0], rtol=1e-9, atol=1e-18
+        )
+    ok = [i for i in range(len(expected)) if status[i] == Status.OK]
+    worst = max(ok, key=lambda i: (position[i], -i))
+    assert result.worst_position_sample == worst
+    assert result.worst_position_error == position[worst]
+    assert result.worst_orientation_sample == max(ok, key=lambda i: (orientation[i], -i))
+    position_limit, orientation_limit = limits
+    over = [
+        i
+        for i in ok
+        if (position_limit and position[i] > position_limit)
+        or (orientation_limit and orientation[i] > orientation_limit)
+    ]
+    assert result.first_over_limit_sample == (over[0] if over else -1)
+    not_ok = [i for i in range(len(expected)) if status[i] != Status.OK]
+    assert result.first_not_ok_sample == (not_ok[0] if not_ok else -1)
+    assert (result.position_error_limit, result.orientation_error_limit) == limits
+
+
+@pytest.fixture
+def bare_action(prr):
+    harness = ActionHarness(prr, delay=0.05, position_error_limit=11.5e-6)
+    yield harness
+    harness.close()
+
+
+def test_action_result_and_feedback(bare_action, prr):
+    from action_msgs.msg import GoalStatus
+
+    waypoints = np.array([[-0.05, -0.04, 0.0], [0.05, 0.02, 0.1], [0.1, -0.05, -0.1]])
+    goal_handle, feedback = bare_action.send(waypoints, 0.001, 0.005)
+    answer = bare_action.result(goal_handle)
+    assert answer.status == GoalStatus.STATUS_SUCCEEDED
+    check_result_against_core(answer.result, prr, waypoints, 0.001, 0.005, (11.5e-6, 0.0))
+    assert answer.result.first_over_limit_sample > 0  # the limit is crossed along the path
+    fractions = [message.feedback.fraction_done for message in feedback]
+    assert fractions and fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert len({f for f in fractions}) > 2  # it went through several chunks
+    assert all(m.feedback.n_samples == answer.result.n_samples for m in feedback)
+
+
+def test_action_cancel_is_honoured(prr):
+    from action_msgs.msg import GoalStatus
+
+    harness = ActionHarness(prr, delay=0.3)  # 0.3 s per chunk: a long path
+    try:
+        waypoints = np.array([[-0.05, 0.0, 0.0], [0.05, 0.0, 0.0]])
+        goal_handle, feedback = harness.send(waypoints, 1e-5, 1.0)  # 10,001 samples
+        wait_until(lambda: len(feedback) >= 2, what="feedback")
+        cancel = goal_handle.cancel_goal_async()
+        wait_until(cancel.done, what="cancel response")
+        assert len(cancel.result().goals_canceling) == 1
+        answer = harness.result(goal_handle, timeout=10.0)
+        assert answer.status == GoalStatus.STATUS_CANCELED
+        assert not answer.result.success and "canceled after" in answer.result.message
+        # A new goal runs at once afterwards.
+        goal_handle, _ = harness.send(waypoints[:1], 1e-3, 1.0)
+        assert harness.result(goal_handle).result.n_samples == 1
+    finally:
+        harness.close()
+
+
+@pytest.mark.parametrize(
+    ("waypoints", "steps", "text"),
+    [
+        (np.zeros((2, 3)), (0.0, 0.1), "max_step_position must be a positive finite number"),
+        (np.zeros((2, 3)), (1e-3, math.inf), "max_step_orientation must be a positive finite"),
+        (np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), (1e-6, 1.0), "more than 1000000"),
+        (np.array([[0.0, math.nan, 0.0]]), (1e-3, 0.1), "y[0] = nan: waypoints must be finite"),
+        (np.zeros((0, 3)), (1e-3, 0.1), "at least one waypoint"),
+    ],
+)
+def test_action_refuses_bad_goals_with_the_reason(bare_action, waypoints, steps, text):
+    from action_msgs.msg import GoalStatus
+
+    goal_handle, _ = bare_action.send(waypoints, *steps)
+    answer = bare_action.result(goal_handle)
+    assert answer.status == GoalStatus.STATUS_ABORTED
+    assert not answer.result.success and text in answer.result.message
+
+
+def test_action_refuses_an_unknown_method(bare_action):
+    goal_handle, _ = bare_action.send(np.zeros((1, 3)), 1e-3, 0.1, method="nope")
+    answer = bare_action.result(goal_handle)
+    assert not answer.result.success and "method" in answer.result.message
