@@ -428,3 +428,114 @@ def test_action_refuses_an_unknown_method(bare_action):
     goal_handle, _ = bare_action.send(np.zeros((1, 3)), 1e-3, 0.1, method="nope")
     answer = bare_action.result(goal_handle)
     assert not answer.result.success and "method" in answer.result.message
+
+
+# ------------------------------------------------------------------ parerr check-path
+
+
+def run_cli(argv, capsys):
+    from parerr_ros.cli.main import main
+
+    try:
+        code = main(argv)
+    except SystemExit as stop:  # argparse's errors and exits
+        code = stop.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def write_waypoints(path, rows, angle="phi_deg"):
+    path.write_text(f"x,y,{angle}\n" + "".join(",".join(map(str, row)) + "\n" for row in rows))
+    return path
+
+
+def test_cli_json_equals_the_core_at_independent_samples(tmp_path, capsys, prr):
+    import json
+
+    rows = [(-0.05, -0.04, 0.0), (0.05, 0.02, 5.0), (0.02, -0.03, -3.0)]
+    csv_path = write_waypoints(tmp_path / "path.csv", rows)
+    code, out, _ = run_cli(
+        [
+            "check-path",
+            "--robot",
+            "paper-3prr",
+            "--poses",
+            str(csv_path),
+            "--max-step",
+            "0.005",
+            "--max-step-orientation",
+            "0.02",
+            "--method",
+            "corners",
+            "--json",
+        ],
+        capsys,
+    )
+    assert code == 0
+    record = json.loads(out)
+    waypoints = np.array([[x, y, math.radians(p)] for x, y, p in rows])
+    expected, indices = reference_samples(waypoints, 0.005, 0.02)
+    assert record["n_samples"] == len(expected) and record["waypoint_samples"] == indices.tolist()
+    columns = record["samples"]
+    np.testing.assert_allclose(
+        np.column_stack([columns["x"], columns["y"], columns["phi"]]), expected, atol=1e-15
+    )
+    for index, pose in enumerate(expected):
+        alone = local_max_errors(prr, pose[None, :], "corners", backend="numpy")
+        assert columns["status"][index] == "ok" and alone.status[0] == Status.OK
+        np.testing.assert_allclose(
+            columns["max_position_error"][index], alone.max_position_error[0], rtol=1e-9
+        )
+    worst = int(np.argmax(columns["max_position_error"]))
+    assert record["worst_position_sample"] == worst
+    assert record["first_not_ok_sample"] == -1 and record["first_over_limit_sample"] == -1
+
+
+def test_cli_exit_status_follows_the_limits_and_the_statuses(tmp_path, capsys):
+    inside = write_waypoints(tmp_path / "in.csv", [(-0.05, 0.0, 0.0), (0.05, 0.0, 0.0)])
+    base = ["check-path", "--robot", "paper-3prr", "--max-step", "0.01", "--method", "corners"]
+    code, out, _ = run_cli([*base, "--poses", str(inside)], capsys)
+    assert code == 0 and "samples OK: 11 of 11" in out and "µm" in out and "deg" in out
+    code, out, _ = run_cli([*base, "--poses", str(inside), "--limit-position", "1e-6"], capsys)
+    assert code == 1 and "first sample over them: sample 0" in out
+    code, out, _ = run_cli([*base, "--poses", str(inside), "--limit-position", "1e-3"], capsys)
+    assert code == 0 and "first sample over them: none" in out
+    leaving = write_waypoints(tmp_path / "out.csv", [(0.0, 0.0, 0.0), (0.6, 0.0, 0.0)])
+    code, out, _ = run_cli([*base, "--poses", str(leaving)], capsys)
+    assert code == 1 and "first sample not OK" in out and "cannot reach" in out
+
+
+@pytest.mark.parametrize(
+    ("extra", "text"),
+    [
+        (["--max-step", "0"], "--max-step must be a positive finite number"),
+        (["--max-step", "0.01", "--max-step-orientation", "-1"], "--max-step-orientation must"),
+        (["--max-step", "0.01", "--limit-position", "nan"], "--limit-position must be"),
+        (["--max-step", "1e-9"], "more than 1000000"),
+    ],
+)
+def test_cli_refuses_bad_steps_and_limits(tmp_path, capsys, extra, text):
+    csv_path = write_waypoints(tmp_path / "p.csv", [(0.0, 0.0, 0.0), (0.05, 0.0, 0.0)])
+    code, _, err = run_cli(["check-path", "--poses", str(csv_path), *extra], capsys)
+    assert code == 2 and text in err
+
+
+def test_cli_takes_phi_in_radians(tmp_path, capsys):
+    import json
+
+    csv_path = write_waypoints(tmp_path / "p.csv", [(0.0, 0.0, 0.0), (0.0, 0.0, 0.1)], "phi")
+    code, out, _ = run_cli(
+        [
+            "check-path",
+            "--poses",
+            str(csv_path),
+            "--max-step",
+            "0.001",
+            "--max-step-orientation",
+            "0.025",
+            "--json",
+        ],
+        capsys,
+    )
+    record = json.loads(out)
+    assert code == 0 and record["n_samples"] == 5 and record["samples"]["phi"][-1] == 0.1
