@@ -202,3 +202,67 @@ def test_map_cli_progress_on_a_terminal(tmp_path, capsys, monkeypatch, prr):
     # Under --json the bar stays quiet even on a terminal.
     assert main([*argv, "--out", str(tmp_path / "b"), "--json"]) == 0
     assert capsys.readouterr().err == ""
+
+
+# ---------------------------------------------------------------- the study's Pareto picture
+
+
+def _study_rows(position_um, orientation_mdeg, feasible):
+    return [
+        {
+            "design_id": f"d{k}",
+            "status": "ok",
+            "feasible": bool(f),
+            "worst_position_error": p * 1e-6,
+            "worst_orientation_error": math.radians(o * 1e-3),
+        }
+        for k, (p, o, f) in enumerate(zip(position_um, orientation_mdeg, feasible, strict=True))
+    ]
+
+
+def _plotted_points(axes):
+    points = [c.get_offsets() for c in axes.collections if len(c.get_offsets())]
+    points += [np.column_stack(line.get_data()) for line in axes.lines if len(line.get_xdata())]
+    return np.unique(np.round(np.concatenate(points), 9), axis=0)
+
+
+def test_pareto_picture_shows_every_design_and_says_which_are_on_the_front():
+    from parerr_ros.studies.pareto import pareto_figure
+
+    # 17 designs as a small study gives them: far-off infeasible ones, and designs whose
+    # objectives coincide (a parameter that does not change them)
+    position = [14.0, 14.5, 15.0, 16.0, 16.0, 16.0, 17.0, 17.0, 40.0, 90.0, 250.0] + [15.5] * 6
+    orientation = [9.0, 8.0, 7.5, 7.0, 7.0, 7.0, 7.2, 7.2, 20.0, 60.0, 300.0] + [8.5] * 6
+    feasible = [1, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0] + [1] * 6
+    rows = _study_rows(position, orientation, feasible)
+    figure = pareto_figure(rows, "small study", best_id="d0", base_id="d3")
+    axes = figure.axes[0]
+    figure.canvas.draw()
+    (x0, x1), (y0, y1) = axes.get_xlim(), axes.get_ylim()
+    for row in rows:
+        x = row["worst_position_error"] * 1e6
+        y = math.degrees(row["worst_orientation_error"]) * 1e3
+        assert x0 < x < x1 and y0 < y < y1, (row["design_id"], x, y)
+    distinct = {(p, o) for p, o in zip(position, orientation, strict=True)}
+    assert len(_plotted_points(axes)) >= len(distinct)
+    texts = [t.get_text() for t in axes.texts]
+    assert "×6" in texts and "×3" in texts and "×2" in texts  # coincident designs counted
+    labels = [text.get_text() for text in figure.legends[0].get_texts()]
+    assert any(label.startswith("Pareto front (") for label in labels)
+    assert any(label.startswith("dominated, feasible (") for label in labels)
+    assert any(label.startswith("infeasible (3)") for label in labels)
+    assert "all 17 scored designs shown" in axes.get_title()
+
+
+def test_pareto_picture_has_no_axis_offset_and_names_a_constant_objective():
+    from parerr_ros.studies.pareto import pareto_figure
+
+    # every design has the same orientation error: an offset axis made it look like a spread
+    rows = _study_rows([5.7291, 5.7293, 5.7295], [3.0, 3.0, 3.0], [1, 1, 1])
+    figure = pareto_figure(rows, "constant", best_id=None, base_id=None)
+    axes = figure.axes[0]
+    figure.canvas.draw()
+    assert axes.xaxis.get_major_formatter().get_offset() == ""
+    assert axes.yaxis.get_major_formatter().get_offset() == ""
+    text = " ".join(t.get_text() for t in [*axes.texts, *figure.texts])
+    assert "orientation error is the same for every design" in text

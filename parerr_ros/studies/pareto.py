@@ -41,63 +41,120 @@ def front_rows(rows: list[dict]) -> list[dict]:
     return [pool[i] for i in indices]
 
 
+#: Ratio of the largest to the smallest value of an objective beyond which its axis is
+#: logarithmic: a few far-off designs would otherwise squash the front into a corner.
+LOG_SPAN = 10.0
+
+
 def save_pareto_png(
     rows: list[dict], path: Path, title: str, best_id: str | None, base_id: str | None
 ) -> Path:
-    """Scatter of every scored design, feasible ones highlighted, the front as a line.
+    """:func:`pareto_figure` written to ``path`` (PNG)."""
+    figure = pareto_figure(rows, title, best_id, base_id)
+    figure.savefig(path)
+    return path
 
-    Axes: worst max position error [µm] and worst max orientation error [10⁻³ deg], framed
-    on the Pareto front and the base design.
+
+def pareto_figure(rows: list[dict], title: str, best_id: str | None, base_id: str | None):
+    """Every scored design, the Pareto front, dominated feasible and infeasible designs apart.
+
+    Axes: worst max position error [µm] and worst max orientation error [10⁻³ deg], framed on
+    every scored design (none is left outside; an axis is logarithmic when its values span
+    more than :data:`LOG_SPAN` times), with no offset on the tick labels (an offset
+    such as "+5.729" made a constant look like a spread); an objective that is the same for
+    every design is said so on the picture. Designs whose objectives coincide are drawn once,
+    with their count ("×3") beside the marker.
+
+    Returns:
+        a matplotlib ``Figure`` (no pyplot state): ``figure.axes[0]`` is the plot.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
     def xy(selection: list[dict]) -> tuple[np.ndarray, np.ndarray]:
         x = np.array([row["worst_position_error"] for row in selection], dtype=float) * 1e6
-        y = np.degrees([row["worst_orientation_error"] for row in selection]) * 1e3
-        return x, np.asarray(y, dtype=float)
+        y = np.degrees(np.array([row["worst_orientation_error"] for row in selection], float))
+        return x, y * 1e3
 
     scored = [row for row in rows if row["status"] == "ok"]
-    feasible = [row for row in scored if row["feasible"]]
     front = front_rows(rows)
-    figure, axes = plt.subplots(figsize=(7.0, 5.0), dpi=120)
-    if scored:
+    on_front = {row["design_id"] for row in front}
+    feasible = [row for row in scored if row["feasible"] and row["design_id"] not in on_front]
+    infeasible = [row for row in scored if not row["feasible"] and row["design_id"] not in on_front]
+    figure = Figure(figsize=(7.0, 5.0), dpi=120, layout="constrained")
+    axes = figure.subplots()
+    if infeasible:
         axes.scatter(
-            *xy(scored), s=10, color="0.75", label=f"infeasible ({len(scored) - len(feasible)})"
-        )
+            *xy(infeasible), s=22, color="0.72", edgecolor="0.35", linewidth=0.5, zorder=2,
+            label=f"infeasible ({len(infeasible)})",
+        )  # fmt: skip
     if feasible:
-        axes.scatter(*xy(feasible), s=14, color="tab:blue", label=f"feasible ({len(feasible)})")
+        axes.scatter(
+            *xy(feasible), s=30, color="tab:blue", edgecolor="k", linewidth=0.5, zorder=3,
+            label=f"dominated, feasible ({len(feasible)})",
+        )  # fmt: skip
     if front:
+        what = "feasible" if any(row["feasible"] for row in front) else "none feasible: all"
         axes.plot(
-            *xy(front), "-o", color="tab:red", ms=4, lw=1.2, label=f"Pareto front ({len(front)})"
-        )
+            *xy(front), "-o", color="tab:red", ms=6, mec="k", mew=0.5, lw=1.2, zorder=4,
+            label=f"Pareto front ({len(front)}, {what})",
+        )  # fmt: skip
     for identifier, marker, text in ((base_id, "s", "base design"), (best_id, "*", "best")):
         match = [row for row in scored if row["design_id"] == identifier]
         if match:
             axes.scatter(
-                *xy(match), s=140, marker=marker, facecolor="none", edgecolor="k", label=text
-            )
-    focus = front + [row for row in scored if row["design_id"] == base_id]
-    if focus:  # frame the front and the base design; far-off designs would squash them
-        x, y = xy(focus)
-        outside = np.zeros(len(scored), dtype=bool)
-        for limits, values, every in (
-            (axes.set_xlim, x, xy(scored)[0]),
-            (axes.set_ylim, y, xy(scored)[1]),
+                *xy(match), s=160, marker=marker, facecolor="none", edgecolor="k", zorder=5,
+                label=text,
+            )  # fmt: skip
+    notes = []
+    if scored:
+        x, y = xy(scored)
+        _label_coincident(axes, x, y)
+        for name, values, set_limits, set_scale, axis in (
+            ("position", x, axes.set_xlim, axes.set_xscale, "x"),
+            ("orientation", y, axes.set_ylim, axes.set_yscale, "y"),
         ):
             low, high = float(np.nanmin(values)), float(np.nanmax(values))
-            pad = 0.25 * (high - low) or 0.05 * abs(high) or 1.0
-            limits(low - pad, high + pad)
-            outside |= (every < low - pad) | (every > high + pad)
-        title = f"{title} ({int(outside.sum())} outside this frame)"
+            if low > 0.0 and high > LOG_SPAN * low:  # far-off designs would squash the front
+                set_scale("log")
+                set_limits(low / 1.25, high * 1.25)
+                plain = FuncFormatter(lambda value, _position: f"{value:g}")
+                getattr(axes, f"{axis}axis").set_major_formatter(plain)
+                getattr(axes, f"{axis}axis").set_minor_formatter(plain)
+                continue
+            axes.ticklabel_format(axis=axis, useOffset=False)
+            if high - low <= 1e-9 * max(abs(high), 1e-300):
+                pad = 0.05 * abs(high) or 1.0
+                unit = "µm" if name == "position" else "10⁻³ deg"
+                notes.append(
+                    f"worst max {name} error is the same for every design ({high:.6g} {unit})"
+                )
+            else:
+                pad = 0.08 * (high - low)
+            set_limits(low - pad, high + pad)
+    for k, note in enumerate(notes):
+        axes.text(
+            0.02, 0.02 + 0.06 * k, note, transform=axes.transAxes, fontsize=8, va="bottom",
+            bbox=dict(boxstyle="round", facecolor="white", alpha=0.85),
+        )  # fmt: skip
     axes.set_xlabel("worst max position error over the workspace [µm]")
     axes.set_ylabel("worst max orientation error [10⁻³ deg]")
-    axes.set_title(title)
+    axes.set_title(f"{title} (all {len(scored)} scored designs shown)", fontsize=10)
     axes.grid(True, alpha=0.3)
-    axes.legend(fontsize=8)
-    figure.tight_layout()
-    figure.savefig(path)
-    plt.close(figure)
-    return path
+    figure.legend(fontsize=8, loc="outside lower center", ncol=3)  # never over a design
+    return figure
+
+
+def _label_coincident(axes, x: np.ndarray, y: np.ndarray) -> None:
+    """Write "×n" beside each point that n > 1 designs share (to 1e-9 relative)."""
+    finite = np.isfinite(x) & np.isfinite(y)
+    keys = np.column_stack([x[finite], y[finite]])
+    scale = np.maximum(np.abs(keys).max(axis=0), 1e-300) if len(keys) else 1.0
+    rounded = np.round(keys / scale, 9)
+    groups, first, counts = np.unique(rounded, axis=0, return_index=True, return_counts=True)
+    for index, count in zip(first, counts, strict=True):
+        if count > 1:
+            axes.annotate(
+                f"×{count}", (keys[index, 0], keys[index, 1]), xytext=(5, 4),
+                textcoords="offset points", fontsize=8, zorder=6,
+            )  # fmt: skip
