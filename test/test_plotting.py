@@ -266,3 +266,39 @@ def test_pareto_picture_has_no_axis_offset_and_names_a_constant_objective():
     assert axes.yaxis.get_major_formatter().get_offset() == ""
     text = " ".join(t.get_text() for t in [*axes.texts, *figure.texts])
     assert "orientation error is the same for every design" in text
+
+
+# ---------------------------------------------------------------- the node's map images
+
+
+def test_map_image_scale_spreads_a_wide_range_and_keeps_nan_black():
+    from parerr_ros.plots.images import colour_image, colour_scale
+
+    # a 3-RPR-like map: 70 µm in most of it, up to 3 mm near the singular circle
+    grid = np.array([[70e-6, 80e-6, 90e-6, 3e-3], [75e-6, np.nan, 85e-6, 1e-3]])
+    assert colour_scale(grid) == (70e-6, 3e-3, "log")
+    assert colour_scale(grid, "linear")[2] == "linear"
+    assert colour_scale(np.array([[1.0, 2.0]]))[2] == "linear"  # narrow: linear by default
+    assert colour_scale(np.full((2, 2), np.nan)) is None
+    log_image, linear_image = colour_image(grid, scale="log"), colour_image(grid, scale="linear")
+    assert log_image.shape == grid.shape + (3,)
+    flipped = grid[::-1]
+    assert (log_image[np.isnan(flipped)] == 0).all()  # black where no value
+    # the 70..90 µm nodes: distinct colours on the log scale, close to one colour on linear
+    row = np.flatnonzero(~np.isnan(flipped[1]))[:3]
+    spread = lambda image: np.abs(np.diff(image[1, row].astype(int), axis=0)).sum()  # noqa: E731
+    assert spread(log_image) > 5 * spread(linear_image)
+
+
+def test_map_image_colour_bar_is_labelled_with_units():
+    from parerr_ros.plots.images import colour_bar_figure, colour_bar_image
+
+    figure = colour_bar_figure(70.0, 3000.0, "max position error [µm]", "log")
+    axes = figure.axes[0]
+    assert axes.get_ylabel() == "max position error [µm] (log scale)"
+    assert axes.get_yscale() == "log"
+    (low, high) = axes.get_ylim()
+    assert math.isclose(low, 70.0) and math.isclose(high, 3000.0)
+    image = colour_bar_image(0.0057, 0.0092, "max orientation error [deg]")
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50  # a colour ramp, not blank
