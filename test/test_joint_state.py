@@ -167,3 +167,224 @@ def test_reading_checks(prr):
     assert "joint 2 reading" in joint_reading_text(prr, Status.UNREACHABLE, 1, high + 1e-6)
     assert "outside its limits" in joint_reading_text(prr, Status.UNREACHABLE, 1, high + 1e-6)
     assert "NaN or infinite" in joint_reading_text(prr, Status.INVALID, 0, math.nan)
+
+
+# ------------------------------------------------------------------ JointState bytes
+
+
+def random_joint_state(rng, frame_id):
+    from sensor_msgs.msg import JointState
+
+    message = JointState()
+    message.header.frame_id = frame_id
+    message.header.stamp.sec = int(rng.integers(0, 2**31 - 1))
+    message.header.stamp.nanosec = int(rng.integers(0, 10**9))
+    count = int(rng.integers(0, 6))
+    message.name = ["j" * int(rng.integers(1, 9)) + f"_{i}" + "é" * (i % 2) for i in range(count)]
+    message.position = rng.normal(size=int(rng.integers(0, 6))).tolist()
+    message.velocity = rng.normal(size=int(rng.integers(0, 3))).tolist()
+    message.effort = rng.normal(size=int(rng.integers(0, 3))).tolist()
+    return message
+
+
+@pytest.mark.parametrize("frame_id", ["", "s", "stage", "stage_frame_7"])
+def test_read_joint_state_matches_rclpy(frame_id):
+    from rclpy.serialization import serialize_message
+
+    from parerr_ros.ros.joint_cdr import read_joint_state
+
+    rng = np.random.default_rng(len(frame_id))
+    for _ in range(50):
+        message = random_joint_state(rng, frame_id)
+        header, names, positions = read_joint_state(serialize_message(message))
+        assert names == list(message.name)
+        assert positions == tuple(message.position)
+        # The header bytes are the serialized header: the message's stamp and frame.
+        sec, nanosec, length = np.frombuffer(header[:12], dtype="<i4, <u4, <u4")[0]
+        assert (sec, nanosec) == (message.header.stamp.sec, message.header.stamp.nanosec)
+        assert header[12 : 12 + length - 1].decode() == frame_id
+
+
+def test_truncated_joint_state_bytes_are_refused():
+    from rclpy.serialization import serialize_message
+
+    from parerr_ros.ros.cdr import CdrError
+    from parerr_ros.ros.joint_cdr import read_joint_state
+
+    message = random_joint_state(np.random.default_rng(3), "stage")
+    message.name, message.position = ["a", "b", "c"], [1.0, 2.0, 3.0]
+    message.velocity, message.effort = [], []
+    raw = serialize_message(message)
+    import struct
+
+    end = raw.index(struct.pack("<3d", 1.0, 2.0, 3.0)) + 24  # where the positions end
+    for cut in range(4, end):
+        with pytest.raises(CdrError):
+            read_joint_state(raw[:cut])
+    with pytest.raises(CdrError, match="little-endian"):
+        read_joint_state(b"\x00\x00" + raw[2:])
+
+
+def test_sequence_gaps_are_counted_per_publisher():
+    from parerr_ros.ros.raw_stream import SequenceGaps
+
+    gaps = SequenceGaps()
+    a, b = {"data": b"a"}, {"data": b"b"}
+    counts = [
+        gaps.missing({"publication_sequence_number": n, "publisher_gid": gid})
+        for n, gid in [(1, a), (2, a), (1, b), (5, a), (4, a), (3, b), (6, a)]
+    ]
+    assert counts == [0, 0, 0, 2, 0, 1, 0]
+    assert gaps.missing({}) == 0
+
+
+def test_readings_by_name():
+    from parerr_ros.ros.joint_stream import readings_by_name
+
+    names = ("q1", "q2", "q3")
+    q, reason = readings_by_name(names, ["x", "q3", "q1", "q2"], (9.0, 3.0, 1.0, 2.0))
+    assert q.tolist() == [1.0, 2.0, 3.0] and reason == ""
+    q, reason = readings_by_name(names, ["q1", "q3"], (1.0, 3.0))
+    assert np.isnan(q[1]) and "joint_names 'q2' missing from the JointState" in reason
+    q, reason = readings_by_name(names, ["q1", "q2", "q3"], (1.0, 2.0))
+    assert "3 names but 2 positions: no position for 'q3'" in reason
+    q, reason = readings_by_name(names, ["q1", "q2", "q3", "q2"], (1.0, 2.0, 3.0, 4.0))
+    assert "names 'q2' more than once" in reason
+
+
+# ------------------------------------------------------------------ the node's joint stream
+
+
+JOINTS = ("slider_1", "slider_2", "slider_3")
+
+
+class JointHarness:
+    """A node with a JointStream (or the whole AccuracyNode, ``real``), a publisher of
+    JointState and a subscriber of ``/parerr/joint_pose_error``, on one executor."""
+
+    def __init__(self, design, real=False, **parameters):
+        import threading
+        from types import SimpleNamespace
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from sensor_msgs.msg import JointState
+
+        from parerr_msgs.msg import PoseError
+        from parerr_ros.accuracy import SinglePoseEvaluator
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.log = []
+        if real:
+            from parerr_ros.ros.node import AccuracyNode
+
+            overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+            self.node = AccuracyNode(context=self.context, parameter_overrides=overrides)
+        else:
+            from parerr_ros.ros.diagnostics import DiagnosticsState
+            from parerr_ros.ros.joint_stream import JointStream
+
+            self.node = rclpy.create_node("parerr", context=self.context)
+            settings = SimpleNamespace(position_error_limit=0.0, orientation_error_limit=0.0)
+            self.diagnostics = DiagnosticsState(settings)
+            self.evaluator = SinglePoseEvaluator(design, "corners", backend="numpy")
+            self.stream = JointStream(
+                self.node, "joint_states", JOINTS, 100, self.evaluator, self.diagnostics, self
+            )
+        self.tester = rclpy.create_node("joint_tester", context=self.context)
+        self.received = []
+        self.tester.create_subscription(
+            PoseError, "/parerr/joint_pose_error", self.received.append, 100
+        )
+        self.publisher = self.tester.create_publisher(JointState, "/joint_states", 100)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.tester)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        wait_until(lambda: self.publisher.get_subscription_count() > 0)
+        wait_until(lambda: self.tester.count_publishers("/parerr/joint_pose_error") > 0)
+
+    def write_serialized(self, topic, raw, *stamps):  # the log's interface, recorded
+        self.log.append((topic, raw))
+
+    def send(self, positions, names=JOINTS, stamp_ns=0, frame="stage"):
+        from sensor_msgs.msg import JointState
+
+        message = JointState(name=list(names), position=[float(v) for v in positions])
+        message.header.frame_id = frame
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+        count = len(self.received)
+        self.publisher.publish(message)
+        wait_until(lambda: len(self.received) > count, what="joint_pose_error")
+        return self.received[-1]
+
+    def close(self):
+        import rclpy
+
+        self.executor.shutdown(timeout_sec=2.0)
+        if hasattr(self.node, "close"):
+            self.node.close()
+        self.node.destroy_node()
+        self.tester.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def wait_until(predicate, timeout=60.0, what=""):
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.01)
+
+
+@pytest.fixture
+def joint_harness(prr):
+    harness = JointHarness(prr)
+    yield harness
+    harness.close()
+
+
+def test_each_joint_state_is_answered_with_its_pose_and_errors(joint_harness, prr):
+    from parerr_ros.accuracy import local_max_errors
+
+    poses = random_poses(prr, 6, seed=7)
+    for index, pose in enumerate(poses):
+        answer = joint_harness.send(prr_joints(pose), stamp_ns=1000 + index, frame="stage")
+        assert answer.header.stamp.nanosec == 1000 + index and answer.header.frame_id == "stage"
+        assert answer.status == Status.OK, answer.status_detail
+        np.testing.assert_allclose([answer.x, answer.y, answer.phi], pose, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(answer.nominal_joints, prr_joints(pose), rtol=0, atol=1e-10)
+        core = local_max_errors(prr, pose[None, :], "corners", backend="numpy")
+        np.testing.assert_allclose(answer.max_position_error, core.max_position_error[0], rtol=1e-7)
+        np.testing.assert_allclose(
+            answer.max_orientation_error, core.max_orientation_error[0], rtol=1e-6, atol=1e-15
+        )
+    # Logged: each JointState's bytes and each reply's bytes, in order.
+    topics = [topic for topic, _ in joint_harness.log]
+    assert topics == ["/joint_states", "/parerr/joint_pose_error"] * len(poses)
+
+
+def test_bad_readings_get_their_status_and_reason(joint_harness, prr):
+    high = prr.legs[2].joint_limits[1]
+    good = prr_joints(np.array([0.01, 0.02, 0.0]))
+    cases = [
+        (good[:2], JOINTS[:2], Status.INVALID, "'slider_3' missing from the JointState"),
+        ([good[0], math.nan, good[2]], JOINTS, Status.INVALID, "joint 2 reading is nan"),
+        ([good[0], good[1], high + 0.01], JOINTS, Status.UNREACHABLE, "outside its limits"),
+        ([0.25, -0.45, 0.25], JOINTS, Status.NO_CONVERGENCE, "found no pose"),
+    ]
+    for positions, names, status, text in cases:
+        answer = joint_harness.send(positions, names=names, stamp_ns=77)
+        assert answer.status == status and text in answer.status_detail
+        assert answer.header.stamp.nanosec == 77
+        assert math.isnan(answer.x) and math.isnan(answer.max_position_error)
+    # After the failures, a good reading is solved again (from the home pose).
+    answer = joint_harness.send(good)
+    assert answer.status == Status.OK
+    np.testing.assert_allclose([answer.x, answer.y, answer.phi], [0.01, 0.02, 0.0], atol=1e-10)
+    counts = joint_harness.diagnostics.counts
+    assert counts["error"] == 4 and counts["ok"] == 1
