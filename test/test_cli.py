@@ -114,3 +114,30 @@ def test_map_refuses_a_grid_too_large_for_memory(tmp_path, capsys):
     assert code == 2
     assert "use a larger step" in capsys.readouterr().err
     assert not (tmp_path / "errors.npz").exists()
+
+
+def test_kernel_build_says_what_it_does_before_each_stage(monkeypatch, capsys):
+    # make setup's longest step (2-4 min) printed nothing until it was over
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "build_kernel.py"
+    spec = importlib.util.spec_from_file_location("build_kernel_under_test", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    seen = []
+
+    def stage(name, result=None):
+        def run():
+            seen.append((name, capsys.readouterr().out))
+            return result
+
+        return run
+
+    monkeypatch.setattr(module, "build_ahead", stage("ahead", True))
+    monkeypatch.setattr(module, "warm_jit", stage("jit"))
+    assert module.main() == 0
+    (first, before_ahead), (second, before_jit) = seen
+    assert (first, second) == ("ahead", "jit")
+    assert "1/2" in before_ahead and "corner kernel" in before_ahead and "min" in before_ahead
+    assert "2/2" in before_jit and "JIT" in before_jit and "min" in before_jit

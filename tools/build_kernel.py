@@ -77,7 +77,17 @@ def warm_jit() -> None:
 
 def main() -> int:
     started = time.perf_counter()
+    print(
+        "build_kernel: 1/2 compiling the corner kernel ahead of time (numba pycc and the C "
+        "compiler; roughly 1-2 min on 2 cores) ...",
+        flush=True,
+    )
     built = build_ahead()
+    print(
+        f"build_kernel: 2/2 compiling the JIT kernels into numba's cache "
+        f"({time.perf_counter() - started:.0f} s so far; roughly 1-2 min more) ...",
+        flush=True,
+    )
     warm_jit()
     what = "corner kernel built ahead of time, " if built else ""
     print(f"build_kernel: {what}JIT kernels cached in {time.perf_counter() - started:.0f} s")
