@@ -48,7 +48,7 @@ MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv msg_defs/action/
 PKG_SOURCES := setup.py setup.cfg package.xml resource/parerr_ros \
                $(wildcard config/*.yaml config/robots/*.yaml) tools/install_data_files.py
 
-.PHONY: setup lint test run bench clean distclean help
+.PHONY: setup lint test test-fast run bench clean distclean help
 
 setup: $(VENV)/.stamp-pkg $(VENV)/.stamp-msgs $(VENV)/.stamp-kernel
 
@@ -57,6 +57,7 @@ help:
 	@echo "make setup      create $(VENV) (pinned ROS wheels etc.), build parerr_msgs, pip install -e ."
 	@echo "make lint       ruff check + format check + import contracts (.importlinter)"
 	@echo "make test       setup + lint + pytest -q test"
+	@echo "make test-fast  the edit-test loop (< 1 min, no lint): tests not marked process, compile or slow"
 	@echo "make run        parerr_node on config/parerr.yaml with a demo publisher (log: out/demo-$(ROS_DISTRO).mcap)"
 	@echo "make bench      bench/run.py"
 	@echo "make clean      remove build/ and out/;  make distclean: also every .venv-<distro>/"
@@ -125,6 +126,12 @@ lint: setup
 test: setup lint
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
 	    $(PY) -m pytest -q test
+
+# The markers are registered in test/conftest.py: process (spawns a process or starts the node),
+# compile (compiles a numba kernel from scratch), slow (> ~5 s). make test runs them all.
+test-fast: setup
+	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
+	    $(PY) -m pytest -q -m "not process and not compile and not slow" test
 
 # The main job: parerr_node on the default params file, fed by a short demo publisher.
 run: setup

@@ -1,4 +1,8 @@
-"""Shared fixtures: the paper's two designs and the synthetic test designs."""
+"""Shared fixtures (the paper's two designs) and the suite's markers.
+
+Markers, so that ``make test-fast`` (``-m "not process and not compile and not slow"``) can
+leave out what takes long; ``make test`` runs everything. Shared helpers are in support.py.
+"""
 
 import os
 import random
@@ -22,6 +26,18 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
 settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore")
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
+
+
+MARKERS = {
+    "process": "spawns a process (the node, a CLI command, a Python child) or starts the node",
+    "compile": "compiles a numba kernel from scratch (a fresh cache: minutes)",
+    "slow": "takes more than about 5 s on its own",
+}
+
+
+def pytest_configure(config):
+    for name, text in MARKERS.items():
+        config.addinivalue_line("markers", f"{name}: {text}")
 
 
 @pytest.fixture(scope="session")

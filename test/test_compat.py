@@ -159,6 +159,7 @@ SIGNAL_CHILD = textwrap.dedent(
 
 
 @needs_events
+@pytest.mark.process
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_events_executor_spin_stops_on_signal(sig):
     child = subprocess.Popen(

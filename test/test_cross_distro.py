@@ -29,11 +29,14 @@ def _up_to_date(distro: str) -> bool:
     return subprocess.run(query, capture_output=True).returncode == 0
 
 
-pytestmark = pytest.mark.skipif(
-    HERE is None or not all(_up_to_date(d) for d in VENVS),
-    reason="needs both .venv-jazzy and .venv-kilted set up and up to date "
-    "(make setup ROS_DISTRO=jazzy; make setup ROS_DISTRO=kilted)",
-)
+pytestmark = [
+    pytest.mark.process,
+    pytest.mark.skipif(
+        HERE is None or not all(_up_to_date(d) for d in VENVS),
+        reason="needs both .venv-jazzy and .venv-kilted set up and up to date "
+        "(make setup ROS_DISTRO=jazzy; make setup ROS_DISTRO=kilted)",
+    ),
+]
 
 # What a reader finds in the log: per schema its definition text, per channel its type hash.
 READ_LOG = """

@@ -1,4 +1,7 @@
-"""The node in-process: one executor with the node and a test node (plain pytest + rclpy)."""
+"""The node in-process: the node and a test node on the node's own (single-threaded) executor.
+
+The node starts its worker process for the services: every test here is ``process``.
+"""
 
 import math
 import threading
@@ -9,21 +12,21 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Pose2D, PoseStamped
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
+from support import TIMEOUT, pose2d, pose_stamped, wait_until
 
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 from parerr_ros.accuracy import Status, load_design, local_max_errors
 from parerr_ros.maps import compute_error_map
-from parerr_ros.ros.node import AccuracyNode
+from parerr_ros.ros.node import AccuracyNode, create_executor
 from parerr_ros.ros.parameters import ConfigError
 
-TIMEOUT = 60.0  # generous: a loaded CI machine must never hit it
+pytestmark = pytest.mark.process
 
 
 class Harness:
-    """An AccuracyNode and a test node spinning on one multi-threaded executor."""
+    """An AccuracyNode and a test node spinning on the executor ``parerr_node`` runs."""
 
     def __init__(self, **parameters):
         self.context = rclpy.Context()
@@ -39,7 +42,7 @@ class Harness:
         )
         pose_class = Pose2D if parameters.get("pose_type") == "Pose2D" else PoseStamped
         self.publisher = self.tester.create_publisher(pose_class, "/commanded_pose", 1000)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.executor = create_executor(context=self.context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.tester)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -60,25 +63,6 @@ class Harness:
         self.node.destroy_node()
         self.tester.destroy_node()
         rclpy.shutdown(context=self.context)
-
-
-def wait_until(condition, timeout=TIMEOUT):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError("timed out waiting")
-        time.sleep(0.01)
-
-
-def pose_stamped(x, y, phi, stamp_ns=0, quaternion=None):
-    message = PoseStamped()
-    message.header.frame_id = "stage"
-    message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-    message.pose.position.x, message.pose.position.y = x, y
-    qx, qy, qz, qw = quaternion or (0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2))
-    message.pose.orientation.x, message.pose.orientation.y = qx, qy
-    message.pose.orientation.z, message.pose.orientation.w = qz, qw
-    return message
 
 
 @pytest.fixture
@@ -122,21 +106,21 @@ def test_published_errors_equal_the_offline_core(harness, prr):
 
 def test_every_bad_pose_gets_exactly_one_flagged_message(harness):
     cases = [
-        (pose_stamped(math.nan, 0.0, 0.0, 1), Status.INVALID, "NaN"),
+        (pose_stamped(math.nan, 0.0, 0.0, stamp_ns=1), Status.INVALID, "NaN"),
         (
-            pose_stamped(0.0, 0.0, 0.0, 2, quaternion=(0.0, 0.0, 0.0, 0.0)),
+            pose_stamped(0.0, 0.0, 0.0, stamp_ns=2, quaternion=(0.0, 0.0, 0.0, 0.0)),
             Status.INVALID,
             "normalised",
         ),
         (
-            pose_stamped(0.0, 0.0, 0.0, 3, quaternion=(0.1, 0.0, 0.0, 0.995)),
+            pose_stamped(0.0, 0.0, 0.0, stamp_ns=3, quaternion=(0.1, 0.0, 0.0, 0.995)),
             Status.INVALID,
             "about z",
         ),
-        (pose_stamped(0.5, 0.5, 0.0, 4), Status.UNREACHABLE, "cannot reach"),
-        (pose_stamped(0.0, -0.16, 0.0, 5), Status.UNREACHABLE, "limits"),
-        (pose_stamped(0.0, -0.14999999, 0.0, 6), Status.SINGULAR, "Type 1"),
-        (pose_stamped(0.0, 0.0, 0.0, 7), Status.OK, ""),
+        (pose_stamped(0.5, 0.5, 0.0, stamp_ns=4), Status.UNREACHABLE, "cannot reach"),
+        (pose_stamped(0.0, -0.16, 0.0, stamp_ns=5), Status.UNREACHABLE, "limits"),
+        (pose_stamped(0.0, -0.14999999, 0.0, stamp_ns=6), Status.SINGULAR, "Type 1"),
+        (pose_stamped(0.0, 0.0, 0.0, stamp_ns=7), Status.OK, ""),
     ]
     for message, _, _ in cases:
         harness.publisher.publish(message)
@@ -152,10 +136,13 @@ def test_every_bad_pose_gets_exactly_one_flagged_message(harness):
             assert math.isnan(message.max_position_error)
 
 
-def test_diagnostics_follow_the_limits(harness):
+def test_diagnostics_follow_the_limits(harness, prr):
     """15 µm limit: the centre (10.4 µm) is OK, a pose near the edge (> 15 µm) WARNs, a pose
-    outside the workspace is an ERROR."""
-    for pose, level in (((0.0, 0.0), 0), ((0.0, -0.145), 1), ((0.5, 0.5), 2)):
+    outside the workspace is an ERROR; each status names the last pose's errors as the offline
+    core computes them."""
+    cases = (((0.0, 0.0), 0, "within limits"), ((0.0, -0.145), 1, "above 15.000 µm"))
+    cases += (((0.5, 0.5), 2, "cannot reach"),)
+    for pose, level, text in cases:
         harness.diagnostics.clear()
         for _ in range(3):
             harness.publisher.publish(pose_stamped(*pose, 0.0))
@@ -173,10 +160,17 @@ def test_diagnostics_follow_the_limits(harness):
         wait_until(lambda: reported() is not None)
         status = reported()
         assert status.hardware_id == "paper-3prr"
-        keys = {value.key for value in status.values}
-        assert "last max position error [m]" in keys
+        assert text in status.message
+        expected = local_max_errors(prr, [[*pose, 0.0]], "auto")
+        values = {value.key: float(value.value) for value in status.values}  # 6 digits
+        for key, column in (
+            ("last max position error [m]", expected.max_position_error),
+            ("last max orientation error [rad]", expected.max_orientation_error),
+        ):
+            assert values[key] == pytest.approx(column[0], rel=1e-5, nan_ok=True), key
 
 
+@pytest.mark.slow
 def test_map_service_matches_the_core_while_poses_keep_flowing(harness, prr):
     """An edges map takes a second or more; poses sent at 50 Hz meanwhile are answered as they
     come."""
@@ -189,7 +183,7 @@ def test_map_service_matches_the_core_while_poses_keep_flowing(harness, prr):
     deadline = time.monotonic() + 120.0
     while not future.done():
         assert time.monotonic() < deadline, "no map response"
-        harness.publisher.publish(pose_stamped(0.01, 0.02, 0.0, sent + 1))
+        harness.publisher.publish(pose_stamped(0.01, 0.02, 0.0, stamp_ns=sent + 1))
         sent += 1
         time.sleep(0.02)
         backlog.append(sent - len(harness.received))
@@ -262,34 +256,37 @@ def test_map_service_refuses_bad_requests(harness):
         response = harness.call(ComputeErrorMap, "/parerr/compute_error_map", request)
         assert not response.success and text in response.message
     # ... and the node still answers poses afterwards.
-    harness.publisher.publish(pose_stamped(0.0, 0.0, 0.0, 1))
+    harness.publisher.publish(pose_stamped(0.0, 0.0, 0.0, stamp_ns=1))
     wait_until(lambda: len(harness.received) == 1)
 
 
 def test_batch_service(harness, prr):
+    """The reply is columnar (one array per PoseError field, three-vectors flattened)."""
     request = ComputePoseErrors.Request(
         x=[0.0, 0.05, math.nan], y=[0.0, 0.01, 0.0], phi=[0.0, 0.1, 0.0]
     )
     response = harness.call(ComputePoseErrors, "/parerr/compute_pose_errors", request)
-    assert response.success
-    assert [r.status for r in response.results] == [Status.OK, Status.OK, Status.INVALID]
+    assert response.success, response.message
+    assert list(response.status) == [Status.OK, Status.OK, Status.INVALID]
+    assert list(response.detail_poses) == [2] and "NaN" in response.details[0]
     expected = local_max_errors(prr, [[0.05, 0.01, 0.1]])
     # The worker and this process may run different backends (numba loaded or not for
     # three poses); they agree to ~1e-11 relative, not to the bit.
-    assert response.results[1].max_position_error == pytest.approx(
+    assert response.max_position_error[1] == pytest.approx(
         expected.max_position_error[0], rel=1e-12
     )
+    np.testing.assert_allclose(response.nominal_joints[3:6], expected.nominal_joints[0], rtol=1e-12)
     bad = harness.call(
         ComputePoseErrors, "/parerr/compute_pose_errors", ComputePoseErrors.Request(x=[0.0])
     )
     assert not bad.success and "same length" in bad.message
+    assert len(bad.x) == 0 and len(bad.status) == 0  # a refused batch has no columns
 
 
 def test_pose2d_input():
     harness = Harness(robot="paper-3rpr", pose_type="Pose2D", method="corners")
     try:
-        message = Pose2D(x=0.1, y=-0.05, theta=math.radians(10))
-        harness.publisher.publish(message)
+        harness.publisher.publish(pose2d(0.1, -0.05, math.radians(10)))
         wait_until(lambda: len(harness.received) == 1)
         result = harness.received[0]
         expected = local_max_errors(

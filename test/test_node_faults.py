@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -16,33 +17,20 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile
 from rosbags.highlevel import AnyReader
-from test_node_process import NODE, Client, stamped, start_node, stop, write_params
+from support import NODE, NodeClient, stamped, start_node, stop, wait_until, write_params
 
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
+from parerr_ros.accuracy import load_design, local_max_errors
 from parerr_ros.cli import main as parerr_main
+
+pytestmark = pytest.mark.process
 
 
 @pytest.fixture
 def client():
-    instance = Client()
+    instance = NodeClient()
     yield instance
     instance.close()
-
-
-def wait_for(condition, timeout=60.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
-
-
-def call(client, service_type, name, request, timeout=180.0):
-    service = client.node.create_client(service_type, name)
-    assert service.wait_for_service(timeout_sec=30)
-    future = service.call_async(request)
-    wait_for(future.done, timeout, f"{name} reply")
-    return future.result()
 
 
 @pytest.mark.parametrize(
@@ -89,14 +77,21 @@ def test_runtime_parameter_changes_are_refused_with_a_reason(tmp_path, client):
             else:
                 parameter_value.double_value = value
             request.parameters.append(Parameter(name=name, value=parameter_value))
-        response = call(client, SetParameters, "/parerr/set_parameters", request)
+        response = client.call(SetParameters, "/parerr/set_parameters", request)
         assert [result.successful for result in response.results] == [False, False]
         assert all("read-only" in result.reason for result in response.results)
         # ... and the node still answers with its own design.
         client.publisher.publish(stamped(0, (0.0, 0.0, 0.0)))
-        wait_for(lambda: 1 in client.received, what="a pose answer")
-        assert "paper-3prr" not in client.received[1].status_detail
-        assert client.received[1].status == 0
+        wait_until(lambda: 1 in client.received, what="a pose answer")
+        answer = client.received[1]
+        assert answer.status == 0
+        # The pose's error is the 3-PRR's (as the offline core computes it), not the 3-RPR's.
+        prr, rpr = (
+            local_max_errors(load_design(name), [[0.0, 0.0, 0.0]]).max_position_error[0]
+            for name in ("paper-3prr", "paper-3rpr")
+        )
+        assert abs(prr - rpr) > 1e-3 * prr
+        assert answer.max_position_error == pytest.approx(prr, rel=1e-9)
     finally:
         code, stderr = stop(process)
     assert code == 0, stderr
@@ -116,7 +111,7 @@ def test_twenty_concurrent_map_calls_are_all_answered(tmp_path, client):
             service.call_async(ComputeErrorMap.Request(phi=0.01 * k, resolution=0.02))
             for k in range(20)
         ]
-        wait_for(lambda: all(f.done() for f in futures), 300, "20 map replies")
+        wait_until(lambda: all(f.done() for f in futures), 300, "20 map replies")
         responses = [f.result() for f in futures]
         assert all(r.success for r in responses), [r.message for r in responses if not r.success]
         assert sorted(round(r.phi, 6) for r in responses) == [round(0.01 * k, 6) for k in range(20)]
@@ -143,15 +138,14 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
         slow = service.call_async(
             ComputeErrorMap.Request(phi=0.0, resolution=0.001, method="exhaustive")
         )
-        wait_for(lambda: worker_pids(process.pid), what="the worker process")
+        wait_until(lambda: worker_pids(process.pid), what="the worker process")
         time.sleep(0.5)  # let the map reach the worker; the kill below is what matters
         for pid in worker_pids(process.pid):
             os.kill(pid, signal.SIGKILL)
-        wait_for(slow.done, 120, "the killed map's reply")
+        wait_until(slow.done, 120, "the killed map's reply")
         assert not slow.result().success
         assert "worker process died" in slow.result().message
-        after = call(
-            client,
+        after = client.call(
             ComputeErrorMap,
             "/parerr/compute_error_map",
             ComputeErrorMap.Request(phi=0.0, resolution=0.02),
@@ -185,15 +179,15 @@ def test_poses_are_answered_while_a_batch_runs(tmp_path, client):
             time.sleep(0.01)
             if not future.done():
                 answered_during = len(client.received)
-        assert future.result().success and len(future.result().results) == n
+        assert future.result().success and len(future.result().status) == n
         assert answered_during > 0  # the stream went on while the batch was computed
-        too_big = call(
-            client,
-            ComputePoseErrors,
-            "/parerr/compute_pose_errors",
-            ComputePoseErrors.Request(x=[0.0] * 20_001, y=[0.0] * 20_001, phi=[0.0] * 20_001),
-        )
-        assert not too_big.success and "split the batch" in too_big.message
+        limit = 1_000_000  # ComputePoseErrors.srv's
+        too_big = ComputePoseErrors.Request()
+        for column in (too_big.x, too_big.y, too_big.phi):
+            column.frombytes(np.zeros(limit + 1).tobytes())
+        refused = client.call(ComputePoseErrors, "/parerr/compute_pose_errors", too_big)
+        assert not refused.success and "split the batch" in refused.message
+        assert f"{limit + 1} poses" in refused.message and len(refused.x) == 0
     finally:
         code, stderr = stop(process)
     assert code == 0, stderr
@@ -223,7 +217,7 @@ def test_sigkilled_log_is_recovered_and_read_by_both_readers(tmp_path, client):
     for index in range(200):
         client.publisher.publish(stamped(index, (0.001 * index, 0.0, 0.0)))
         time.sleep(0.005)
-    wait_for(lambda: len(client.received) == 200, what="200 answers")
+    wait_until(lambda: len(client.received) == 200, what="200 answers")
     time.sleep(2.5)  # more than the writer's flush interval: the poses are on disk
     process.kill()
     process.communicate(timeout=30)
@@ -260,7 +254,7 @@ def test_a_full_disk_stops_the_log_not_the_poses(tmp_path, client):
         for index in range(poses):
             client.publisher.publish(stamped(index, (0.0001 * (index % 500), 0.0, 0.0)))
             time.sleep(0.004)
-        wait_for(lambda: len(client.received) == poses, what="every pose answered")
+        wait_until(lambda: len(client.received) == poses, what="every pose answered")
         code, stderr = stop(process)
         assert code == 0, stderr
         assert "Traceback" not in stderr
@@ -275,13 +269,13 @@ def test_a_full_disk_stops_the_log_not_the_poses(tmp_path, client):
 
 INTERRUPT_DURING_SET_UP = """
 import os, signal, sys, time
-from parerr_ros.ros import node
+from parerr_ros.ros import entry, services
 def interrupting_worker():  # after the log is open: Ctrl-C arrives, as from a terminal
     os.kill(os.getpid(), signal.SIGINT)
     time.sleep(0.5)
     raise AssertionError("SIGINT did not interrupt the start-up")
-node.ComputeWorker = interrupting_worker
-sys.exit(node.main(["--ros-args", "--params-file", sys.argv[1]]))
+services.ComputeWorker = interrupting_worker
+sys.exit(entry.run(["--ros-args", "--params-file", sys.argv[1]]))
 """
 
 INTERRUPT_DURING_IMPORTS = """

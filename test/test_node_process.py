@@ -16,91 +16,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
-from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rclpy.executors import SingleThreadedExecutor
 from rosbags.highlevel import AnyReader
+from support import NODE, NodeClient, stamped, start_node, stop, wait_until, write_params
 
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap
 from parerr_ros.accuracy import Status, builtin_robots
 from parerr_ros.cli import main as parerr_main
 
-NODE = Path(sys.executable).parent / "parerr_node"
 POSES = 300
 
-
-def write_params(path: Path, **values) -> Path:
-    lines = ["parerr:", "  ros__parameters:"]
-    for key, value in values.items():
-        lines.append(f"    {key}: {value!r}" if isinstance(value, str) else f"    {key}: {value}")
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def start_node(params: Path) -> subprocess.Popen:
-    return subprocess.Popen(
-        [str(NODE), "--ros-args", "--params-file", str(params)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def stop(process: subprocess.Popen, sig=signal.SIGINT) -> tuple[int, str]:
-    process.send_signal(sig)
-    try:
-        _, stderr = process.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        _, stderr = process.communicate()
-        raise AssertionError(f"node did not stop on {sig!r}: {stderr}") from None
-    return process.returncode, stderr
-
-
-class Client:
-    """A test node in this process talking to the node process."""
-
-    def __init__(self):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("process_tester", context=self.context)
-        self.received: dict[int, PoseError] = {}
-        self.subscription = self.node.create_subscription(
-            PoseError, "/parerr/pose_error", self._on_error, 1000
-        )
-        self.publisher = self.node.create_publisher(PoseStamped, "/commanded_pose", 1000)
-        self.map_client = self.node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def _on_error(self, message):
-        self.received[message.header.stamp.nanosec] = message
-
-    def wait_connected(self, process, communicate=True):
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if (
-                self.publisher.get_subscription_count() > 0
-                and self.node.count_publishers("/parerr/pose_error") > 0
-                # matched on this side too, else the first PoseErrors can be lost
-                and self.subscription.get_publisher_count() > 0
-            ):
-                return
-            if process.poll() is not None:
-                stderr = process.communicate()[1] if communicate else "(stderr read elsewhere)"
-                raise AssertionError(f"node exited: {stderr}")
-            time.sleep(0.05)
-        raise AssertionError("node not discovered")
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
+pytestmark = pytest.mark.process
 
 
 def commanded_poses() -> tuple[np.ndarray, list[Status]]:
@@ -122,20 +50,9 @@ def commanded_poses() -> tuple[np.ndarray, list[Status]]:
     return np.array(poses), expected
 
 
-def stamped(index: int, pose) -> PoseStamped:
-    message = PoseStamped()
-    message.header.frame_id = "stage"
-    message.header.stamp.sec = 1
-    message.header.stamp.nanosec = index + 1
-    message.pose.position.x, message.pose.position.y = float(pose[0]), float(pose[1])
-    message.pose.orientation.z = math.sin(pose[2] / 2)
-    message.pose.orientation.w = math.cos(pose[2] / 2)
-    return message
-
-
 @pytest.fixture
 def client():
-    instance = Client()
+    instance = NodeClient()
     yield instance
     instance.close()
 
@@ -157,19 +74,17 @@ def test_node_process_end_to_end(tmp_path, client):
                 request = ComputeErrorMap.Request(phi=0.0, resolution=0.004, method="edges")
                 map_future = client.map_client.call_async(request)
             time.sleep(0.004)
-        deadline = time.monotonic() + 60
-        while (
-            len(client.received) < POSES or not map_future.done()
-        ) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        answered_before_map_done = len(client.received)
+        wait_until(
+            lambda: len(client.received) == POSES and map_future.done(),
+            what="every pose answered and the map",
+        )
         response = map_future.result()
     finally:
         code, stderr = stop(process, signal.SIGINT)
     assert code == 0, stderr
     assert "Traceback" not in stderr
     assert response is not None and response.success, response.message
-    assert answered_before_map_done == POSES  # exactly one PoseError per pose
+    assert sorted(client.received) == list(range(1, POSES + 1))  # each pose's own answer
     statuses = [client.received[index + 1].status for index in range(POSES)]
     assert statuses == expected
     assert response.n_poses > 5000 and response.n_ok == response.n_poses
@@ -255,9 +170,7 @@ def test_sigterm_finalizes_the_log(tmp_path, client):
         client.wait_connected(process)
         for index in range(20):
             client.publisher.publish(stamped(index, (0.01 * index, 0.0, 0.0)))
-        deadline = time.monotonic() + 60
-        while len(client.received) < 20 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_until(lambda: len(client.received) == 20, what="20 answers")
     finally:
         code, stderr = stop(process, signal.SIGTERM)
     assert code == 0, stderr
@@ -337,9 +250,7 @@ def test_call_map_and_replay_against_a_running_node(tmp_path, client, prr):
         )
         assert replayed.returncode == 0, replayed.stderr
         assert "replayed 50 poses" in replayed.stdout
-        deadline = time.monotonic() + 60
-        while len(client.received) < 50 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_until(lambda: len(client.received) == 50, what="50 replayed poses answered")
     finally:
         code, stderr = stop(process)
     assert code == 0, stderr

@@ -15,6 +15,10 @@ does about it:
 - Jazzy's EventsExecutor does not run coroutine (``async def``) callbacks: it hands the
   coroutine object to ``send_response`` (``TypeError``). Kilted's does.
   :func:`events_executor_runs_coroutines` says which; the node's service callbacks are coroutines.
+
+The node itself does not use this module: it runs a ``SingleThreadedExecutor``
+(:func:`.node.create_executor`). It is here for users who want to spin the node on another
+executor, and ``test/test_compat.py`` checks every claim above on the installed distribution.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ from parerr_msgs.msg import ErrorMap as ErrorMapMessage
 from parerr_msgs.msg import ErrorMapRequest, PoseError
 from parerr_msgs.srv import ComputeErrorMap
 
-from ..accuracy import MethodUsed, PoseErrors, PoseResult, SinglePoseEvaluator, Status
+from ..accuracy import MethodUsed, PoseResult, SinglePoseEvaluator, Status
 from ..maps import ErrorMap
 
 #: Largest deviation of a commanded quaternion from a pure rotation about z that is accepted.
@@ -97,17 +97,6 @@ def fill_pose_error(message: PoseError, result: PoseResult) -> PoseError:
     message.orientation_worst_joint_errors = list(result.orientation_worst_joint_errors)
     message.min_singularity_measure = result.min_singularity_measure
     return message
-
-
-def pose_errors_to_messages(errors: PoseErrors, stamp, elapsed: float) -> list[PoseError]:
-    """One ``PoseError`` per pose of a batch, stamped, with the batch time shared out."""
-    messages = []
-    for index in range(len(errors)):
-        message = fill_pose_error(PoseError(), errors.pose_result(index))
-        message.header.stamp = stamp
-        message.computation_time = elapsed / len(errors)
-        messages.append(message)
-    return messages
 
 
 def invalid_result(x: float, y: float, phi: float, reason: str, method: str) -> PoseResult:
@@ -230,7 +219,6 @@ __all__ = [
     "map_message",
     "map_request_message",
     "pose_error_from_message",
-    "pose_errors_to_messages",
     "wrap_angle",
     "yaw_from_quaternion",
 ]

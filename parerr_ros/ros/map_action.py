@@ -165,7 +165,7 @@ class ErrorMapAction:
                 self._publish_queued()
 
     async def _compute(self, goal_handle, goal, method: str, step: float, result):
-        from .services import await_worker
+        from .workers import await_worker
 
         self._node.get_logger().info(
             f"computing error map at phi = {goal.phi:.6g} rad, step {step} m, {method}"

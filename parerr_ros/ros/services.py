@@ -1,26 +1,37 @@
 """The node's two services: error maps and pose batches, both computed in the worker process.
 
-Each service callback is a coroutine: it checks the request, hands the work to the
-:class:`~.workers.ComputeWorker` and awaits it without holding the executor, so the pose stream
-goes on being answered meanwhile. What is heavy about a reply (the grids, the map images) is
-built in the worker too, as flat arrays the executor thread only copies.
+:class:`MapAndBatchServices` creates ``~/compute_error_map`` and ``~/compute_pose_errors``, the
+latched map topics and the :class:`~.workers.ComputeWorker`, and owns the back-pressure (at most
+:data:`MAX_WAITING_JOBS` requests wait for the worker; one more is refused with a message). Each
+service callback is a coroutine: it checks the request, hands the work to the worker and awaits
+it without holding the executor, so the pose stream goes on being answered meanwhile. What is
+heavy about a reply (the grids, the map images, the batch's columns) is built in the worker
+(:mod:`.worker_jobs`), as flat arrays the executor thread only copies. Map requests and their
+answers are logged (:class:`.LogSession`).
 """
 
 from __future__ import annotations
 
 import array
 import math
-from dataclasses import dataclass
+import time
 
 import numpy as np
-from rclpy.task import Future
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
-from ..accuracy import RobotDesign, local_max_errors, resolve_method
+from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
+
+from ..accuracy import resolve_method
 from ..accuracy.workspace import grid_shape
-from ..maps import ErrorMap, compute_error_map
 from . import conversions
+from .log_session import LogSession
+from .parameters import NodeSettings
+from .worker_jobs import MapReply, batch_in_worker, map_in_worker
+from .workers import BrokenProcessPool, ComputeWorker, await_worker
 
 #: A map request with more grid nodes than this is refused (memory and time).
 MAX_MAP_NODES = 4_000_000
@@ -30,59 +41,13 @@ MIN_MAP_RESOLUTION = 1e-5
 SERVICE_QUEUE_DEPTH = 100
 #: Requests that may wait for (or run in) the worker; one more is refused with a message.
 MAX_WAITING_JOBS = 32
-#: A batch with more poses than this is refused: its reply is one message per pose, which
-#: rclpy converts on the executor thread (about 10 µs per pose).
-MAX_BATCH_POSES = 20_000
+#: A batch with more poses than this is refused (the limit ComputePoseErrors.srv states); its
+#: reply is columnar, built in the worker, so the executor thread only copies flat arrays.
+MAX_BATCH_POSES = 1_000_000
 
 
 class WorkerBusyError(RuntimeError):
     """Too many requests already wait for the worker."""
-
-
-@dataclass
-class MapReply:
-    """A map and its two colour images (rgb8 rows, north up), built in the worker."""
-
-    error_map: ErrorMap
-    images: dict[str, tuple[int, int, bytes]]  # name -> (height, width, rgb8 bytes)
-
-
-def map_in_worker(design: RobotDesign, phi: float, step: float, method: str, edge_points: int):
-    """Worker-side: the error map and its images (runs in the worker process)."""
-    from ..plots import colour_image
-
-    error_map = compute_error_map(design, phi, step, method, edge_points)
-    images = {}
-    for name, grid, cmap in (
-        ("position", error_map.max_position_error, "viridis"),
-        ("orientation", error_map.max_orientation_error, "magma"),
-    ):
-        pixels = colour_image(grid, cmap)
-        images[name] = (pixels.shape[0], pixels.shape[1], pixels.tobytes())
-    return MapReply(error_map, images)
-
-
-def batch_in_worker(design: RobotDesign, poses: np.ndarray, method: str, edge_points: int):
-    """Worker-side: the core's result for a batch of poses."""
-    return local_max_errors(design, poses, method, edge_points)
-
-
-async def await_worker(executor, concurrent_future):
-    """Await a ``concurrent.futures.Future`` inside an rclpy coroutine, executor left free."""
-    finished = Future(executor=executor)
-    # Setting the result from the worker's thread schedules the done callback, which wakes
-    # the executor.
-    finished.add_done_callback(lambda _: None)
-
-    def forward(done) -> None:
-        error = done.exception()
-        if error is not None:
-            finished.set_exception(error)
-        else:
-            finished.set_result(done.result())
-
-    concurrent_future.add_done_callback(forward)
-    return await finished
 
 
 def map_request_problems(request, settings, method: str, step: float) -> list[str]:
@@ -151,3 +116,137 @@ def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
         raw.data = conversions.float_array(grid)
         messages[name] = (image, raw)
     return messages
+
+
+class MapAndBatchServices:
+    """The map and batch services of ``node``, computed in one worker process.
+
+    Call :meth:`close` to stop the worker (the node's ``close`` does).
+    """
+
+    def __init__(self, node: Node, settings: NodeSettings, log: LogSession) -> None:
+        self._node = node
+        self._settings = settings
+        self._log = log
+        self._logger = node.get_logger()
+        self._clock = node.get_clock()
+        # resolve_service_name is not in every rclpy (Humble); "~/" is the node's own name.
+        self.map_service_name = f"{node.get_fully_qualified_name()}/compute_error_map"
+        # Reentrant: every request is taken at once and queued for the worker (or refused when
+        # too many wait), so none waits unseen in the middleware's queue; the deeper service
+        # queue absorbs bursts until the executor takes them.
+        group = ReentrantCallbackGroup()
+        service_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH)
+        self.map_service = node.create_service(
+            ComputeErrorMap,
+            "~/compute_error_map",
+            self._on_map_request,
+            qos_profile=service_qos,
+            callback_group=group,
+        )
+        self.batch_service = node.create_service(
+            ComputePoseErrors,
+            "~/compute_pose_errors",
+            self._on_batch_request,
+            qos_profile=service_qos,
+            callback_group=group,
+        )
+        # Latched: RViz/Foxglove joining later still get the last map.
+        latched = QoSProfile(
+            depth=1,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            reliability=ReliabilityPolicy.RELIABLE,
+        )
+        self.map_publishers = {
+            name: (
+                node.create_publisher(Image, f"~/error_map/{name}_image", latched),
+                node.create_publisher(Float64MultiArray, f"~/error_map/{name}", latched),
+            )
+            for name in ("position", "orientation")
+        }
+        self._worker = ComputeWorker()
+        self._map_calls = 0
+        self._waiting_jobs = 0
+
+    def close(self) -> None:
+        """Stop the worker (a computation still running is abandoned)."""
+        self._worker.close()
+
+    async def _in_worker(self, function, *args):
+        """``function(*args)`` computed in the worker, awaited without holding the executor.
+
+        Raises:
+            WorkerBusyError: too many requests already wait for the worker.
+            RuntimeError: the worker process died during the call (a new one is started).
+        """
+        if self._waiting_jobs >= MAX_WAITING_JOBS:
+            raise WorkerBusyError(
+                f"{self._waiting_jobs} requests already wait for the worker "
+                f"(at most {MAX_WAITING_JOBS}); try again later"
+            )
+        self._waiting_jobs += 1
+        try:
+            return await await_worker(self._node.executor, self._worker.submit(function, *args))
+        except BrokenProcessPool:
+            message = "the worker process died during the computation; a new one is started"
+            self._logger.error(message)
+            raise RuntimeError(message) from None
+        finally:
+            self._waiting_jobs -= 1
+
+    async def _on_batch_request(self, request, response):
+        settings = self._settings
+        method = request.method or settings.method
+        problems = batch_request_problems(request, settings, method)
+        if problems:
+            response.success, response.message = False, "; ".join(problems)
+            return response
+        started = time.perf_counter()
+        poses = np.column_stack([request.x, request.y, request.phi]).reshape(-1, 3)
+        try:
+            columns = await self._in_worker(
+                batch_in_worker, settings.design, poses, method, settings.edge_points
+            )
+        except Exception as error:  # noqa: BLE001 - a failed batch must not stop the node
+            response.success, response.message = False, f"batch refused or failed: {error}"
+            self._logger.error(response.message)
+            return response
+        return columns.fill(response, self._clock.now().to_msg(), time.perf_counter() - started)
+
+    async def _on_map_request(self, request, response):
+        self._map_calls += 1
+        call_id = self._map_calls
+        request_message = conversions.map_request_message(request, call_id)
+        self._log.write_request(self.map_service_name, call_id, request_message)
+        try:
+            await self._compute_map(request, response)
+        except Exception as error:  # noqa: BLE001 - a failed map must not stop the node
+            response.success = False
+            response.message = f"map refused or failed: {error}"
+            self._logger.error(response.message)
+        header = Header(stamp=self._clock.now().to_msg(), frame_id=self._settings.map_frame_id)
+        answer = conversions.map_message(response, call_id, header)
+        self._log.write_response(self.map_service_name, call_id, answer)
+        return response
+
+    async def _compute_map(self, request, response) -> None:
+        settings = self._settings
+        method = request.method or settings.method
+        step = request.resolution or settings.map_resolution
+        problems = map_request_problems(request, settings, method, step)
+        if problems:
+            response.success, response.message = False, "; ".join(problems)
+            return
+        self._logger.info(
+            f"computing error map at phi = {request.phi:.6g} rad, step {step} m, {method}"
+        )
+        reply = await self._in_worker(
+            map_in_worker, settings.design, request.phi, step, method, settings.edge_points
+        )
+        conversions.fill_map_response(response, reply.error_map)
+        self._logger.info(f"error map done: {response.message}")
+        stamp = self._clock.now().to_msg()
+        for name, (image, raw) in map_messages(reply, stamp, settings.map_frame_id).items():
+            image_publisher, raw_publisher = self.map_publishers[name]
+            image_publisher.publish(image)
+            raw_publisher.publish(raw)

@@ -24,6 +24,7 @@ from queue import Empty
 __all__ = [
     "BrokenProcessPool",
     "ComputeWorker",
+    "await_worker",
     "cancel_requested",
     "report_progress",
 ]
@@ -190,3 +191,23 @@ class ComputeWorker:
         for process in processes:
             process.terminate()
         executor.shutdown(wait=True, cancel_futures=True)
+
+
+async def await_worker(executor, concurrent_future):
+    """Await a ``concurrent.futures.Future`` inside an rclpy coroutine, executor left free."""
+    from rclpy.task import Future  # here: the worker process imports this module, not rclpy
+
+    finished = Future(executor=executor)
+    # Setting the result from the worker's thread schedules the done callback, which wakes
+    # the executor.
+    finished.add_done_callback(lambda _: None)
+
+    def forward(done) -> None:
+        error = done.exception()
+        if error is not None:
+            finished.set_exception(error)
+        else:
+            finished.set_result(done.result())
+
+    concurrent_future.add_done_callback(forward)
+    return await finished
