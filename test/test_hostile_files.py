@@ -16,6 +16,7 @@ import pytest
 
 from parerr_ros.accuracy.yaml_bounds import (
     MAX_YAML_DEPTH,
+    MAX_YAML_NODES,
     YamlBoundsError,
     load_bounded_yaml,
     parse_bounded_yaml,
@@ -85,6 +86,7 @@ def hostile(tmp_path):
         "deep": "name: " + "[" * 10_000 + "]" * 10_000 + "\n",
         "deep_block": "name:\n" + "- " * 10_000 + "x\n",
         "recursive": "name: &a [*a]\nlegs: &b [*b, *b, *b]\n",
+        "many": "name: [" + ",".join(["0"] * 300_000) + "]\n",  # 600 kB, no alias
     }
     paths = {}
     for name, text in files.items():
@@ -104,6 +106,7 @@ REASONS = {
     "deep": "nested deeper",
     "deep_block": "nested deeper",
     "recursive": "contains it",
+    "many": f"more than {MAX_YAML_NODES} nodes",
     "fifo": "FIFO",
     "big": "larger than",
 }

@@ -30,8 +30,9 @@ MAX_YAML_FILE_BYTES = 1_000_000
 MAX_YAML_DEPTH = 64
 #: Most aliases (``*name``) accepted in one file.
 MAX_YAML_ALIASES = 1_000
-#: Most nodes accepted, each alias counted as the size of the structure it repeats.
-MAX_YAML_NODES = 200_000
+#: Most nodes accepted, each alias counted as the size of the structure it repeats. A design
+#: has about 100; PyYAML's pure-Python composer takes ~60 µs per node, so ~1 s at the bound.
+MAX_YAML_NODES = 20_000
 
 
 class YamlBoundsError(ValueError):
@@ -182,7 +183,7 @@ def _bounded_loader_class(yaml):
                     size = self._sizes.get(id(node))
                     if size is None:
                         self._refuse(f"alias *{anchor} refers to a structure that contains it")
-                    self._grow(size, max_nodes)
+                    self._grow(size, max_nodes, alias=True)
                 return super().compose_node(parent, index)
             self._depth += 1
             if self._depth > max_depth:
@@ -194,12 +195,15 @@ def _bounded_loader_class(yaml):
             self._sizes[id(node)] = self._expanded - start
             return node
 
-        def _grow(self, size: int, max_nodes: int) -> None:
+        def _grow(self, size: int, max_nodes: int, alias: bool = False) -> None:
             self._expanded += size
             if self._expanded > max_nodes:
                 self._refuse(
                     f"more than {max_nodes} nodes once its aliases are expanded "
                     "(nested anchors and aliases)"
+                    if alias
+                    else f"more than {max_nodes} nodes (values), far more than a design "
+                    "or spec needs"
                 )
 
         def _refuse(self, reason: str):
