@@ -83,7 +83,7 @@ def _check_regular(path, info: os.stat_result, max_bytes: int) -> None:
         raise YamlBoundsError(path, f"is {kind}; only a regular file is read")
     if info.st_size > max_bytes:
         raise YamlBoundsError(
-            path, f"{info.st_size} bytes, larger than {max_bytes}, the bound on this file"
+            path, f"{info.st_size} bytes: larger than {max_bytes} bytes, the bound on this file"
         )
 
 
