@@ -388,3 +388,19 @@ def test_bad_readings_get_their_status_and_reason(joint_harness, prr):
     np.testing.assert_allclose([answer.x, answer.y, answer.phi], [0.01, 0.02, 0.0], atol=1e-10)
     counts = joint_harness.diagnostics.counts
     assert counts["error"] == 4 and counts["ok"] == 1
+
+
+def test_sequence_gaps_of_joint_states_are_counted_as_dropped(joint_harness, prr):
+    """A publisher's sequence numbers 1, 2, 5, 9: 2 + 3 messages never reached the node."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    raw = serialize_message(JointState(name=list(JOINTS), position=[0.0, 0.0, 0.0]))
+    gid = {"data": b"publisher-under-test"}
+    count = len(joint_harness.received)
+    for sequence in (1, 2, 5, 9):
+        joint_harness.stream._answer(
+            raw, {"publication_sequence_number": sequence, "publisher_gid": gid}
+        )
+    assert joint_harness.diagnostics.dropped == 5
+    wait_until(lambda: len(joint_harness.received) == count + 4, what="4 answers")
