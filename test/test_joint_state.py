@@ -102,8 +102,14 @@ def test_poses_from_readings_are_the_poses_the_readings_came_from(name, request)
         assert np.max(np.abs(residual(pose, readings))) < 1e-12  # the independent closure
 
 
+def solve_with(solver, way, q, start=None):
+    """The solver's array path (``solve``) or its one-reading path (``solve_one``)."""
+    return solver.solve(q, start) if way == "arrays" else solver.solve_one(q, start)
+
+
+@pytest.mark.parametrize("way", ["arrays", "one"])
 @pytest.mark.parametrize("name", sorted(ROBOTS))
-def test_the_other_assembly_modes_are_not_taken(name, request):
+def test_the_other_assembly_modes_are_not_taken(name, way, request):
     """scipy finds every solution; started at any other one, the solver still returns the pose
     of the readings (the home pose's assembly mode, the design's working modes)."""
     design = request.getfixturevalue("rpr" if name == "paper-3rpr" else "prr")
@@ -116,37 +122,40 @@ def test_the_other_assembly_modes_are_not_taken(name, request):
     assert any(np.max(np.abs(s - pose)) < 1e-9 for s in solutions)
     assert others, "the closure should have more than one solution"
     for other in others:
-        solved, found = solver.solve(q, start=other)
+        solved, found = solve_with(solver, way, q, start=other)
         assert found
         np.testing.assert_allclose(solved, pose, rtol=0, atol=1e-10)
 
 
-def test_a_stream_of_readings_is_tracked_from_the_last_pose(prr):
+@pytest.mark.parametrize("way", ["arrays", "one"])
+def test_a_stream_of_readings_is_tracked_from_the_last_pose(prr, way):
     solver = JointPoseSolver(prr)
     path = np.column_stack(
         [np.linspace(-0.05, 0.05, 40), np.linspace(0.02, -0.03, 40), np.linspace(0, 0.1, 40)]
     )
     last = None
     for pose in path:
-        solved, found = solver.solve(prr_joints(pose), start=last)
+        solved, found = solve_with(solver, way, prr_joints(pose), start=last)
         assert found
         np.testing.assert_allclose(solved, pose, rtol=0, atol=1e-10)
         last = solved
 
 
-def test_revolute_readings_a_turn_apart_give_the_same_pose(rpr):
+@pytest.mark.parametrize("way", ["arrays", "one"])
+def test_revolute_readings_a_turn_apart_give_the_same_pose(rpr, way):
     solver = JointPoseSolver(rpr)
     pose = np.array([0.02, 0.04, -0.05])
     q = rpr_joints(pose) + np.array([2 * math.pi, 0.0, -2 * math.pi])
-    solved, found = solver.solve(q)
+    solved, found = solve_with(solver, way, q, start=pose + 0.01)
     assert found
     np.testing.assert_allclose(solved, pose, rtol=0, atol=1e-10)
 
 
-def test_readings_with_no_pose_are_not_found(prr):
+@pytest.mark.parametrize("way", ["arrays", "one"])
+def test_readings_with_no_pose_are_not_found(prr, way):
     solver = JointPoseSolver(prr)
     # Within the stroke, but the three sliders far apart: no link closes.
-    solved, found = solver.solve(np.array([0.25, -0.45, 0.25]))
+    solved, found = solve_with(solver, way, np.array([0.25, -0.45, 0.25]), np.zeros(3))
     assert not found and np.all(np.isnan(solved))
 
 

@@ -28,10 +28,13 @@ solver can reach, and the caller reports that (``NO_CONVERGENCE``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .design import RobotDesign
 from .kinematics import (
+    NEWTON_TOLERANCE,
     constraint_jacobians,
     det3,
     direct_kinematics_continuation,
@@ -117,6 +120,9 @@ class JointPoseSolver:
         if self.assembly_sign == 0.0:
             raise ValueError(f"{design.name}: the home pose is Type 2 singular (det A = 0)")
         self._revolute = ~np.array([leg.actuated_is_prismatic for leg in design.legs])
+        self._platform = [tuple(float(v) for v in leg.platform) for leg in design.legs]
+        self._scale = design.platform_scale
+        self._residual_tolerance = 1e-12 * max(self._scale, 1.0) ** 2
 
     def _det(self, poses: np.ndarray, q: np.ndarray) -> np.ndarray:
         _, a_matrix, _ = constraint_jacobians(self.design, poses, q)
@@ -168,3 +174,89 @@ class JointPoseSolver:
             poses[retry[good]] = solved[good]
             found[retry[good]] = True
         return poses.reshape(shape + (3,)), found.reshape(shape)
+
+    # ---------------------------------------------------------------- one reading, fast
+
+    def solve_one(self, q, start=None) -> tuple[np.ndarray, bool]:
+        """:meth:`solve` for one reading (3,) and start (3,) or None, at stream rates.
+
+        Newton from ``start`` runs on Python floats (a few microseconds per iteration, where
+        the array code pays tens for its small arrays); the same acceptance rule follows. The
+        continuation from the home pose (the first reading, or after a failure) is the array
+        code's.
+        """
+        q = [float(v) for v in q]
+        if start is not None:
+            pose, converged = self._newton_one(q, [float(v) for v in start])
+            if converged and self._accepted_one(pose, q):
+                return np.array(pose), True
+        poses, found = self.solve(np.array(q))
+        return poses, bool(found)
+
+    def _closure_one(self, pose, q):
+        """F(X, q) and A = dF/dX at one pose, as lists of floats."""
+        x, y, phi = pose
+        cos, sin = math.cos(phi), math.sin(phi)
+        residual, rows = [], []
+        for leg, (px, py), q_i in zip(self.design.legs, self._platform, q, strict=True):
+            lever_x, lever_y = cos * px - sin * py, sin * px + cos * py
+            f, gx, gy, _ = leg.closure_terms(x + lever_x, y + lever_y, q_i)
+            residual.append(float(f))
+            rows.append((float(gx), float(gy), lever_x * float(gy) - lever_y * float(gx)))
+        return residual, rows
+
+    def _newton_one(self, q, start) -> tuple[list[float], bool]:
+        """Newton from ``start``: the pose and whether it converged (the residual criterion of
+        :func:`.kinematics.direct_kinematics_newton`)."""
+        pose = list(start)
+        for _ in range(30):
+            residual, rows = self._closure_one(pose, q)
+            step = _solve3(rows, residual)
+            if step is None:
+                return pose, False
+            pose = [p - d for p, d in zip(pose, step, strict=True)]
+            if not all(math.isfinite(v) for v in pose):
+                return pose, False
+            size = max(abs(step[0]), abs(step[1])) + self._scale * abs(step[2])
+            if size <= NEWTON_TOLERANCE:
+                break
+        residual, _ = self._closure_one(pose, q)
+        return pose, max(abs(v) for v in residual) <= self._residual_tolerance
+
+    def _accepted_one(self, pose, q) -> bool:
+        """:meth:`accepted` for one pose: the home pose's assembly mode, the working modes."""
+        _, rows = self._closure_one(pose, q)
+        if math.copysign(1.0, _det3(rows)) != self.assembly_sign:
+            return False
+        x, y, phi = pose
+        cos, sin = math.cos(phi), math.sin(phi)
+        for leg, (px, py), q_i, revolute in zip(
+            self.design.legs, self._platform, q, self._revolute, strict=True
+        ):
+            point = np.array([x + cos * px - sin * py, y + sin * px + cos * py])
+            offset = float(leg.inverse(point)) - q_i
+            if revolute:
+                offset = math.remainder(offset, 2.0 * math.pi)
+            if not abs(offset) <= WORKING_MODE_TOLERANCE:  # NaN: the leg cannot reach
+                return False
+        return True
+
+
+def _det3(m) -> float:
+    return (
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    )
+
+
+def _solve3(m, rhs) -> list[float] | None:
+    """m x = rhs for a 3 x 3 list of rows, by Cramer's rule; None when m is singular."""
+    det = _det3(m)
+    if det == 0.0 or not math.isfinite(det):
+        return None
+    solution = []
+    for column in range(3):
+        replaced = [[rhs[row] if k == column else m[row][k] for k in range(3)] for row in range(3)]
+        solution.append(_det3(replaced) / det)
+    return solution

@@ -199,7 +199,7 @@ class JointStream:
             text = joint_reading_text(self._design, int(status), leg, float(q[leg]))
             reason = f"{text} ({self._joint_names[leg]!r})"
             return header, reading_failure(q, Status(int(status)), reason, method)
-        pose, found = self._solver.solve(q, self._last_pose)
+        pose, found = self._solver.solve_one(q, self._last_pose)
         if not found:
             self._last_pose = None  # the next message starts from the home pose
             return header, reading_failure(q, Status.NO_CONVERGENCE, NO_POSE_TEXT, method)
