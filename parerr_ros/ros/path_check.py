@@ -46,7 +46,7 @@ from ..accuracy.trajectory import (
 )
 from ..accuracy.units import degrees_text, micrometres_text
 from .conversions import float_array
-from .workers import BrokenProcessPool
+from .workers import BrokenProcessPool, await_worker
 
 #: Longest wait between two feedback messages while a chunk is computed or waits [s].
 FEEDBACK_PERIOD_S = 0.25
@@ -114,7 +114,7 @@ class PathCheckServer:
             target=self._run, args=(goal_handle, finished), name="check-path", daemon=True
         )
         thread.start()
-        outcome, result = await _wait(self._node.executor, finished)
+        outcome, result = await await_worker(self._node.executor, finished)
         if outcome == "succeeded":
             goal_handle.succeed()
         elif outcome == "canceled" and goal_handle.is_cancel_requested:
@@ -247,17 +247,3 @@ def path_summary_text(samples: int, waypoints: int, summary, seconds: float) -> 
 
 def _failure(message: str) -> CheckPath.Result:
     return CheckPath.Result(success=False, message=message)
-
-
-async def _wait(executor, concurrent_future: concurrent.futures.Future):
-    """Await a ``concurrent.futures.Future`` in an rclpy coroutine, executor left free."""
-    from rclpy.task import Future
-
-    finished = Future(executor=executor)
-    finished.add_done_callback(lambda _: None)  # setting the result then wakes the executor
-
-    def forward(done) -> None:
-        finished.set_result(done.result())
-
-    concurrent_future.add_done_callback(forward)
-    return await finished
