@@ -45,6 +45,7 @@ from ..accuracy.joint_readings import (
 from . import cdr
 from .diagnostics import DiagnosticsState
 from .joint_cdr import read_joint_state
+from .parameters import ConfigError
 from .raw_stream import SequenceGaps, answer_queued
 
 RCLError = rclpy_implementation.RCLError
@@ -117,7 +118,11 @@ def reading_failure(q: np.ndarray, status: Status, reason: str, method: str) -> 
 
 
 class JointStream:
-    """Subscribes ``JointState`` readings and publishes one ``PoseError`` for each."""
+    """Subscribes ``JointState`` readings and publishes one ``PoseError`` for each.
+
+    Raises:
+        ConfigError: the design's home pose is unreachable or singular (no assembly mode).
+    """
 
     def __init__(
         self,
@@ -132,7 +137,10 @@ class JointStream:
         self._clock = node.get_clock()
         self._evaluator = evaluator
         self._design = evaluator.design
-        self._solver = JointPoseSolver(evaluator.design)
+        try:
+            self._solver = JointPoseSolver(evaluator.design)
+        except ValueError as error:  # the design's home pose names no assembly mode
+            raise ConfigError(f"joint_state_topic: {error}") from error
         self._joint_names = tuple(joint_names)
         self._diagnostics = diagnostics
         self._log = log
