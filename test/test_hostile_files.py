@@ -215,3 +215,31 @@ def test_messages_quote_a_huge_shared_structure_briefly():
     assert time.monotonic() - started < 5.0
     assert len(str(caught.value)) < 2000
     assert "name: must be a non-empty string (got [[[" in str(caught.value)
+
+
+@pytest.mark.parametrize("kind", ["laughs", "deep", "fifo"])
+def test_node_refuses_a_hostile_design_file(hostile, tmp_path, kind):
+    # the node loads its robot parameter with load_design, as the CLI does
+    node = PARERR.parent / "parerr_node"
+    env = {**os.environ, "PARERR_NO_NUMBA": "1", "ROS_DOMAIN_ID": str(40 + os.getpid() % 50)}
+    started = time.monotonic()
+    with open(tmp_path / "node-stderr.txt", "w+b") as stderr:
+        process = subprocess.Popen(
+            [str(node), "--ros-args", "-p", f"robot:={hostile[kind]}"],
+            cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=stderr,
+        )  # fmt: skip
+        while True:
+            pid, status, usage = os.wait4(process.pid, os.WNOHANG)
+            if pid:
+                break
+            if time.monotonic() - started > TIME_LIMIT:
+                process.kill()
+                os.wait4(process.pid, 0)
+                pytest.fail(f"parerr_node on {kind} still running after {TIME_LIMIT} s")
+            time.sleep(0.05)
+        stderr.seek(0)
+        text = stderr.read().decode(errors="replace")
+    assert os.waitstatus_to_exitcode(status) == 2, text
+    assert "Traceback" not in text and REASONS[kind] in text, text
+    assert len(text.strip().splitlines()) <= 3, text
+    assert usage.ru_maxrss < RSS_LIMIT
