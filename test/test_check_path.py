@@ -539,3 +539,51 @@ def test_cli_takes_phi_in_radians(tmp_path, capsys):
     )
     record = json.loads(out)
     assert code == 0 and record["n_samples"] == 5 and record["samples"]["phi"][-1] == 0.1
+
+
+@pytest.mark.process
+def test_action_on_the_node_while_the_pose_stream_is_answered(prr):
+    """The node's own ~/check_path: goal, feedback, result (against the core at every sample)
+    and cancel, while commanded poses keep being answered during the goal."""
+    from action_msgs.msg import GoalStatus
+    from geometry_msgs.msg import PoseStamped
+
+    from parerr_msgs.msg import PoseError
+
+    harness = ActionHarness(real=True, robot="paper-3prr", position_error_limit=11.5e-6)
+    try:
+        answers = []
+        harness.tester.create_subscription(PoseError, "/parerr/pose_error", answers.append, 1000)
+        publisher = harness.tester.create_publisher(PoseStamped, "/commanded_pose", 1000)
+        wait_until(lambda: publisher.get_subscription_count() > 0, what="pose subscription")
+        pose = PoseStamped()
+        pose.pose.position.x, pose.pose.orientation.w = 0.01, 1.0
+
+        waypoints = np.array([[-0.05, -0.04, 0.0], [0.05, 0.02, 0.1], [0.1, -0.05, -0.1]])
+        goal_handle, feedback = harness.send(waypoints, 0.001, 0.005, method="corners")
+        sent = 0
+        result_future = goal_handle.get_result_async()
+        while not result_future.done():  # poses at ~50 Hz for as long as the goal runs
+            publisher.publish(pose)
+            sent += 1
+            time.sleep(0.02)
+        answer = result_future.result()
+        assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.message
+        check_result_against_core(answer.result, prr, waypoints, 0.001, 0.005, (11.5e-6, 0.0))
+        assert feedback and feedback[-1].feedback.fraction_done == 1.0
+        wait_until(lambda: len(answers) == sent, what="an answer to every pose sent")
+
+        # Cancel a long goal on the node; the next goal runs at once.
+        goal_handle, feedback = harness.send(
+            np.array([[-0.05, 0.0, 0.0], [0.05, 0.0, 0.0]]), 2e-6, 1.0
+        )
+        wait_until(lambda: any(m.feedback.samples_done > 0 for m in feedback), what="progress")
+        cancel = goal_handle.cancel_goal_async()
+        wait_until(cancel.done, what="cancel response")
+        answer = harness.result(goal_handle, timeout=30.0)
+        assert answer.status == GoalStatus.STATUS_CANCELED
+        assert answer.result.message.startswith("canceled after")
+        goal_handle, _ = harness.send(waypoints[:1], 1e-3, 0.1)
+        assert harness.result(goal_handle).result.n_samples == 1
+    finally:
+        harness.close()

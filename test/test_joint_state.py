@@ -413,3 +413,67 @@ def test_sequence_gaps_of_joint_states_are_counted_as_dropped(joint_harness, prr
         )
     assert joint_harness.diagnostics.dropped == 5
     wait_until(lambda: len(joint_harness.received) == count + 4, what="4 answers")
+
+
+@pytest.mark.process
+def test_node_answers_joint_states_and_logs_them(tmp_path, prr):
+    from parerr_ros.logs.reader import iter_messages
+
+    log = tmp_path / "joints.mcap"
+    harness = JointHarness(
+        prr,
+        real=True,
+        robot="paper-3prr",
+        method="corners",
+        joint_state_topic="/joint_states",
+        joint_names=list(JOINTS),
+        mcap_path=str(log),
+    )
+    try:
+        poses = random_poses(prr, 5, seed=11)
+        answers = [harness.send(prr_joints(p), stamp_ns=500 + i) for i, p in enumerate(poses)]
+        answers.append(harness.send([math.nan, 0.0, 0.0], stamp_ns=505))
+    finally:
+        harness.close()
+    for answer, pose in zip(answers, poses, strict=False):
+        assert answer.status == Status.OK
+        np.testing.assert_allclose([answer.x, answer.y, answer.phi], pose, atol=1e-10)
+    assert (
+        answers[-1].status == Status.INVALID
+        and "joint 1 reading is nan" in answers[-1].status_detail
+    )
+    logged = list(iter_messages(log, ["/joint_states", "/parerr/joint_pose_error"]))
+    readings = [m.message for m in logged if m.topic == "/joint_states"]
+    replies = [m.message for m in logged if m.topic == "/parerr/joint_pose_error"]
+    assert [m.header.stamp.nanosec for m in readings] == list(range(500, 506))
+    assert [m.header.stamp.nanosec for m in replies] == list(range(500, 506))
+    assert [m.x for m in replies[:-1]] == [a.x for a in answers[:-1]]
+
+
+@pytest.mark.process
+@pytest.mark.parametrize(
+    ("names", "text"),
+    [
+        (["a", "b"], "joint_names: must be three joint names"),
+        (["a", "b", "a"], "joint_names: must be three different names"),
+        (["a", "", "c"], "joint_names: must be three non-empty names"),
+    ],
+)
+def test_bad_joint_names_stop_start_up_with_the_parameter_named(names, text):
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from parerr_ros.ros.node import AccuracyNode
+    from parerr_ros.ros.parameters import ConfigError
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        overrides = [
+            Parameter("joint_state_topic", value="joint_states"),
+            Parameter("joint_names", value=names),
+        ]
+        with pytest.raises(ConfigError, match=text):
+            AccuracyNode(context=context, parameter_overrides=overrides)
+    finally:
+        rclpy.shutdown(context=context)

@@ -8,6 +8,11 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
   status for poses that are invalid, unreachable or near a singularity;
 - serves ``~/compute_error_map`` (``parerr_msgs/ComputeErrorMap``) and ``~/compute_pose_errors``
   (``parerr_msgs/ComputePoseErrors``, a batch of poses), both computed in a worker process;
+- with ``joint_state_topic`` set, subscribes it (``sensor_msgs/JointState``) and publishes
+  ``~/joint_pose_error`` (``parerr_msgs/PoseError``): exactly one per message, the pose from the
+  direct kinematics of the ``joint_names`` readings (:mod:`.joint_stream`);
+- serves the action ``~/check_path`` (``parerr_msgs/action/CheckPath``): every pose along a
+  densified waypoint path, chunks in the services' worker (:mod:`.path_check`);
 - publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): OK, WARN above the error
   limits, ERROR for singular/unreachable/invalid poses.
 
@@ -28,13 +33,16 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 
 from parerr_msgs.msg import PoseError
 
 from ..accuracy import SinglePoseEvaluator, builtin_robots
 from .diagnostics import DiagnosticsState
+from .joint_stream import JointStream
 from .log_session import LogSession
 from .parameters import declare_parameters, read_settings
+from .path_check import PathCheckServer
 from .pose_stream import PoseStream
 from .services import MapAndBatchServices
 
@@ -72,6 +80,25 @@ class AccuracyNode(Node):
         self.pose_error_publisher = self.pose_stream.publisher
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.map_and_batch = MapAndBatchServices(self, settings, self.log_session)
+        self.path_check = PathCheckServer(
+            self,
+            self.design,
+            settings.method,
+            settings.edge_points,
+            settings.position_error_limit,
+            settings.orientation_error_limit,
+            self.map_and_batch.submit,
+        )
+        self.joint_stream = None
+        if settings.joint_state_topic:
+            self.joint_stream = JointStream(
+                self,
+                settings.joint_state_topic,
+                settings.joint_names,
+                settings.qos_depth,
+                self.evaluator,
+                self._diagnostics,
+            )
         self.create_timer(settings.diagnostics_period, self._publish_diagnostics)
         depth = settings.qos_depth
         self.log_session.register(
@@ -80,15 +107,29 @@ class AccuracyNode(Node):
                 (self.pose_stream.subscription.topic_name, self.pose_stream.pose_class, depth),
                 (self.pose_error_publisher.topic_name, PoseError, depth),
                 (self.diagnostics_publisher.topic_name, DiagnosticArray, 10),
+                *self._joint_log_topics(),
             ],
         )
         self.log_session.attach(self.pose_stream.set_log)
+        if self.joint_stream is not None:
+            self.log_session.attach(self.joint_stream.set_log)
         self.get_logger().info(
             f"{self.design.name} ({self.design.kind_label}), method {settings.method}: "
             f"{settings.pose_type} on {self.pose_stream.subscription.topic_name} -> "
             f"{self.pose_error_publisher.topic_name}"
             + (f", logging to {settings.mcap_path}" if self.log_session.active else "")
         )
+
+    def _joint_log_topics(self) -> list[tuple[str, type, int]]:
+        """The joint stream's logged channels (none when it is off)."""
+        stream = self.joint_stream
+        if stream is None:
+            return []
+        depth = self.settings.qos_depth
+        return [
+            (stream.subscription.topic_name, JointState, depth),
+            (stream.publisher.topic_name, PoseError, depth),
+        ]
 
     def _log_metadata(self) -> dict[str, str]:
         """What ``parerr replay --verify`` needs to recompute the logged poses."""
@@ -127,6 +168,9 @@ class AccuracyNode(Node):
             failure = log.close()
             if failure:
                 self.get_logger().error(failure)
+        path_check = getattr(self, "path_check", None)
+        if path_check is not None:  # before the worker its goals use
+            path_check.close()
         services = getattr(self, "map_and_batch", None)
         if services is not None:
             services.close()

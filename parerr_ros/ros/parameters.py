@@ -37,6 +37,11 @@ PARAMETERS = {
     "edge_points": (21, "points per input-error box edge, corners included (edges/auto)"),
     "pose_topic": ("commanded_pose", "topic of the commanded platform poses"),
     "pose_type": ("PoseStamped", "message type of pose_topic: PoseStamped or Pose2D"),
+    "joint_state_topic": ("", "topic of sensor_msgs/JointState joint readings (empty: off)"),
+    "joint_names": (
+        ["joint1", "joint2", "joint3"],
+        "the three actuated joints' names in joint_state_topic's messages, in leg order",
+    ),
     "mcap_path": ("", "MCAP log file to write (empty: no log); must not exist yet"),
     "map_resolution": (0.005, "default grid step of compute_error_map [m]"),
     "qos_depth": (1000, "queue depth of the pose subscription and the pose_error publisher"),
@@ -64,6 +69,8 @@ class NodeSettings:
     edge_points: int
     pose_topic: str
     pose_type: str
+    joint_state_topic: str
+    joint_names: tuple[str, str, str]
     mcap_path: str
     map_resolution: float
     qos_depth: int
@@ -131,6 +138,13 @@ def read_settings(node: Node) -> NodeSettings:
         problems.append(f"pose_type: must be PoseStamped or Pose2D (got {values['pose_type']!r})")
     if not values["pose_topic"]:
         problems.append("pose_topic: must not be empty")
+    values["joint_names"] = names = tuple(values["joint_names"])
+    if len(names) != 3 or not all(isinstance(name, str) for name in names):
+        problems.append(f"joint_names: must be three joint names, in leg order (got {names!r})")
+    elif not all(names):
+        problems.append(f"joint_names: must be three non-empty names (got {names!r})")
+    elif len(set(names)) != 3:
+        problems.append(f"joint_names: must be three different names (got {names!r})")
     try:
         values["design"] = design = load_design(values["robot"])
     except DesignError as error:

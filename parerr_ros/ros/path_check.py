@@ -105,6 +105,8 @@ class PathCheckServer:
 
     def close(self) -> None:
         """Stop the running checks (each ends canceled at its next chunk) and the server."""
+        if self._closing.is_set():
+            return  # closed already (the node's close is idempotent)
         self._closing.set()
         self.server.destroy()
 

@@ -172,6 +172,11 @@ class MapAndBatchServices:
         """Stop the worker (a computation still running is abandoned)."""
         self._worker.close()
 
+    def submit(self, function, *args):
+        """``function(*args)`` in this worker process, as a ``concurrent.futures.Future``: for
+        the node's other parts that share the worker (the path check's chunks)."""
+        return self._worker.submit(function, *args)
+
     async def _in_worker(self, function, *args):
         """``function(*args)`` computed in the worker, awaited without holding the executor.
 
