@@ -8,6 +8,8 @@ parerr:
     edge_points: 21                # points per box edge, corners included (paper: 20 intervals)
     pose_topic: commanded_pose     # relative name: remap with -r commanded_pose:=/stage/cmd
     pose_type: PoseStamped         # PoseStamped (yaw from quaternion) or Pose2D
+    joint_state_topic: ""          # sensor_msgs/JointState readings, answered on ~/joint_pose_error; "" = off
+    joint_names: [joint1, joint2, joint3]  # the actuated joints' names in those messages, in leg order
     mcap_path: ""                  # MCAP log to write, e.g. out/parerr.mcap; "" = no log
     map_resolution: 0.005          # default grid step of ~/compute_error_map [m]
     qos_depth: 1000                # pose subscription / pose_error queue depth (1 s at 1 kHz)
