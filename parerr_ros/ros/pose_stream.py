@@ -7,8 +7,9 @@ writes the file), so a slow or failing disk never holds up a reply.
 
 Drops: the subscription keeps the last ``qos_depth`` poses; when the node falls that far
 behind, the middleware overwrites the oldest. Each received pose carries its publisher's
-sequence number, so a gap is a pose that never reached the node: it is counted (per publisher)
-and reported on ``/diagnostics``, instead of vanishing in silence. Every pose that does reach
+sequence number, so a gap is a pose that never reached the node: it is counted (per publisher,
+:class:`.SequenceGaps`, on every distribution) and reported on ``/diagnostics``, instead of
+vanishing in silence. Every pose that does reach
 the node is answered, so the answers plus the drops account for every commanded pose, and the
 queue (hence the latency) stays bounded by ``qos_depth``.
 """
@@ -29,6 +30,7 @@ from . import cdr
 from .conversions import evaluate_commanded, yaw_from_quaternion
 from .diagnostics import DiagnosticsState
 from .parameters import NodeSettings
+from .raw_stream import SequenceGaps, answer_queued
 
 RCLError = rclpy_implementation.RCLError
 
@@ -61,7 +63,7 @@ class PoseStream:
         )
         self._pose_topic = self.subscription.topic_name
         self._error_topic = self.publisher.topic_name
-        self._last_sequence: dict[bytes, int] = {}
+        self._gaps = SequenceGaps()
 
     def set_log(self, log) -> None:
         """Log to ``log`` from now on (None: stop logging)."""
@@ -72,13 +74,7 @@ class PoseStream:
         # Poses that queued up meanwhile are taken here, not through another executor round:
         # one round costs more than answering a pose, so under load the node answers bursts
         # at a higher rate and catches up instead of falling further behind.
-        handle = self.subscription.handle
-        for _ in range(MAX_BURST - 1):
-            with handle:
-                taken = handle.take_message(self.pose_class, True)
-            if taken is None:
-                return
-            self._answer(*taken)
+        answer_queued(self.subscription, self.pose_class, self._answer, MAX_BURST - 1)
 
     def _answer(self, raw: bytes, info: dict) -> None:
         started = time.perf_counter()
@@ -100,7 +96,9 @@ class PoseStream:
             )
             log.write_serialized(self._error_topic, reply, now_ns, now_ns)
         self._diagnostics.update(result)
-        self._count_drops(info)
+        missing = self._gaps.missing(info)
+        if missing:
+            self._diagnostics.add_dropped(missing)
 
     def _read(self, raw: bytes) -> tuple[bytes, float, float, float, str]:
         """Header bytes, x, y, phi and why the pose is unusable ("" when it is usable)."""
@@ -118,14 +116,3 @@ class PoseStream:
         # Pose2D has no header: the reply is stamped with the receive time.
         sec, nanosec = divmod(self._clock.now().nanoseconds, 1_000_000_000)
         return cdr.header_bytes(sec, nanosec), x, y, phi, reason
-
-    def _count_drops(self, info: dict) -> None:
-        sequence = info.get("publication_sequence_number")
-        gid = info.get("publisher_gid")
-        if not sequence or gid is None:
-            return
-        key = gid["data"]
-        last = self._last_sequence.get(key)
-        if last is not None and sequence > last + 1:
-            self._diagnostics.add_dropped(sequence - last - 1)
-        self._last_sequence[key] = sequence if last is None else max(last, sequence)
