@@ -258,3 +258,27 @@ def load_design(name_or_path: str | Path) -> RobotDesign:
     except YamlBoundsError as error:
         raise DesignError([("<file>", error.reason)], str(path)) from None
     return design_from_mapping(data, source=str(path))
+
+
+def load_region(path: str | Path) -> Workspace:
+    """A region of the platform centre from a YAML file whose ``workspace`` entry follows the
+    design schema (disk, polygon or rectangle; m). Bounded like a design file.
+
+    Raises:
+        DesignError: an unreadable or hostile file, no ``workspace`` entry, or a bad one.
+    """
+    from .yaml_bounds import YamlBoundsError, load_bounded_yaml
+
+    try:
+        data = load_bounded_yaml(path)
+    except YamlBoundsError as error:
+        raise DesignError([("<file>", error.reason)], str(path)) from None
+    check = FieldCheck()
+    if not isinstance(data, Mapping) or "workspace" not in data:
+        raise DesignError(
+            [("workspace", "required: a region file holds a workspace entry")], str(path)
+        )
+    region = parse_workspace(data["workspace"], check)
+    if check.problems or region is None:
+        raise DesignError(check.problems or [("workspace", "invalid")], str(path))
+    return region

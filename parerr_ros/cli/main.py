@@ -16,14 +16,30 @@ import sys
 from collections.abc import Callable
 
 from ..accuracy import DesignError
-from . import demo, log_commands, node_commands, offline, path_command, study_command
+from . import (
+    certify_command,
+    demo,
+    log_commands,
+    node_commands,
+    offline,
+    path_command,
+    study_command,
+)
 
 Command = Callable[[argparse.Namespace, argparse.ArgumentParser], int]
 
 #: Modules whose ``add_commands`` builds the sub-parsers, in ``--help`` order. They import
 #: only what building their parsers needs; numerical, plotting, ROS, MCAP and Dask modules are
 #: imported inside the commands.
-COMMAND_MODULES = (offline, path_command, study_command, node_commands, log_commands, demo)
+COMMAND_MODULES = (
+    offline,
+    certify_command,
+    path_command,
+    study_command,
+    node_commands,
+    log_commands,
+    demo,
+)
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:

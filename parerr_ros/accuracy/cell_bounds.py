@@ -1,0 +1,470 @@
+"""Certified upper bounds of the local maximum errors over a cell of nominal poses.
+
+A cell is a box of nominal poses ``[x] x [y] x [phi]``. For every nominal pose p0 in it and every
+joint-error vector dq in the input-error box B (|dq_i| <= eps_i), the actual pose p0 + d solves
+g(p0 + d) = g(p0) + dq, where g is the inverse kinematics in the design's working modes. With
+Y = (dg/dp)^-1 at the cell's centre and G(E) an interval enclosure of dg/dp over the box
+E = cell + [-D, D], Krawczyk's test
+
+    |Y| eps + |I - Y G(E)| D  <  D   (componentwise, K below)
+
+proves, for every p0 and dq at once, that the solution d in [-D, D] exists, is unique (the
+assembly mode reached continuously from p0: no other solution nearby, no Type 2 singularity in
+E) and lies in [-K, K]. The mean value theorem gives d = Y dq + (I - Y G~) d with G~ in G(E), so
+
+    |d_xy|  <=  max over the corners c of B of |(Y c)_xy|  +  |rho_xy|,
+    |d_phi| <=  sum_j |Y_phi,j| eps_j + rho_phi,            rho = |I - Y G(E)| K.
+
+The first term is the linear part, whose maximum over the box is at a corner (a norm of a
+linear map is convex); the second is the certified remainder. Rounding is covered by the
+outward-rounded enclosure (:mod:`.intervals`) and a relative margin of
+:data:`ROUNDING_MARGIN` on the few floating-point sums of nonnegative terms that follow it
+(their error is below 4 ulp, 1e-15). The derivation and its assumptions are in
+``docs/certified-bound.md``.
+
+A cell gets no bound (a reason instead) where g or its derivative cannot be enclosed (a leg
+cannot reach, or a Type 1 singularity may lie in E), the joint box may leave the joint limits,
+or the test fails (a Type 2 singularity nearby, or the cell too large for the test).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from .design import RobotDesign
+from .intervals import Interval, arctan2
+from .intervals import outward_down as _down
+from .intervals import outward_up as _up
+from .kinematics import adjugate3, det3
+
+#: Relative margin on the floating-point sums after the interval enclosure (see module doc).
+ROUNDING_MARGIN = 1e-13
+
+#: Krawczyk tries per cell (each inflates the trial box D by :data:`INFLATION`).
+KRAWCZYK_TRIES = 4
+INFLATION = 1.5
+
+
+class CellReason(enum.IntEnum):
+    """Why a cell has no bound (0: it has one). Ordered by precedence when several apply."""
+
+    CERTIFIED = 0
+    UNREACHABLE = 1
+    JOINT_LIMITS = 2
+    TYPE1 = 3
+    TYPE2 = 4
+    NOT_PROVEN = 5
+
+    @property
+    def label(self) -> str:
+        return _LABELS[self]
+
+
+_LABELS = {
+    CellReason.CERTIFIED: "certified",
+    CellReason.UNREACHABLE: "unreachable pose (a leg cannot reach)",
+    CellReason.JOINT_LIMITS: "joint limits crossed",
+    CellReason.TYPE1: "Type 1 singularity (a leg's inverse kinematics degenerates)",
+    CellReason.TYPE2: "Type 2 singularity (det of dg/dp changes sign)",
+    CellReason.NOT_PROVEN: "uniqueness of the assembly-mode solution not provable",
+}
+
+
+@dataclass(frozen=True)
+class _LegEnclosure:
+    """Enclosures over a box for one leg: the joint value q and its gradient dq/dp (3 rows of
+    the pose x, y, phi); ``unreachable`` / ``degenerate`` where they cannot be made."""
+
+    q: Interval
+    gradient: tuple[Interval, Interval, Interval]
+    unreachable: np.ndarray
+    degenerate: np.ndarray
+
+
+def leg_enclosure(leg, x: Interval, y: Interval, cos_phi: Interval, sin_phi: Interval):
+    """:class:`_LegEnclosure` of one leg over the boxes ``x x y x phi`` (arrays (N,)).
+
+    The gradient of the leg's inverse kinematics with respect to the attachment point C is
+    (see :mod:`.legs`): RPR actuated at the base, (-d_y, d_x) / |d|^2 with d = C - A; RPR with
+    actuated length, d / |d|; PRR, u - mode s n / sqrt(L^2 - s^2) with s = d . n; RRR,
+    r / (r . t) with r . t = -mode l1 |d| sin(beta). Its phi component is that gradient dotted
+    with dC/dphi = (-lever_y, lever_x).
+    """
+    cx, cy = leg.platform
+    lever_x = cos_phi * cx - sin_phi * cy
+    lever_y = sin_phi * cx + cos_phi * cy
+    dx = x + lever_x - leg.base[0]
+    dy = y + lever_y - leg.base[1]
+    type_, actuated = leg.kind
+    if leg.kind == ("PRR", 0):
+        ux, uy = leg.guide
+        nx, ny = -uy, ux
+        across = dx * nx + dy * ny
+        along = dx * ux + dy * uy
+        radicand = Interval.point(leg.link_length).square() - across.square()
+        root = radicand.sqrt()
+        factor = (-leg.mode) * across / root
+        grad_x = factor * nx + ux
+        grad_y = factor * ny + uy
+        q = along + leg.mode * root
+        unreachable = radicand.hi <= 0.0
+        degenerate = ~(radicand.lo > 0.0)
+    else:
+        distance_sq = dx.square() + dy.square()
+        unreachable = ~(distance_sq.hi > 0.0)
+        degenerate = ~(distance_sq.lo > 0.0)
+        if leg.kind == ("RPR", 0):
+            grad_x = -dy / distance_sq
+            grad_y = dx / distance_sq
+            q = arctan2(dy, dx)
+            if leg.mode < 0:  # + pi as an interval that holds the real pi
+                q = q + Interval.hull(np.pi, np.nextafter(np.pi, np.inf))
+        elif leg.kind == ("RPR", 1):
+            distance = distance_sq.sqrt()
+            grad_x, grad_y = dx / distance, dy / distance
+            q = distance
+        elif leg.kind == ("RRR", 0):
+            l1, l2 = leg.proximal_length, leg.distal_length
+            distance = distance_sq.sqrt()
+            lengths = Interval.point(l1).square() - Interval.point(l2).square()
+            cos_beta = (distance_sq + lengths) / (distance * (2.0 * l1))
+            unreachable = unreachable | (cos_beta.lo >= 1.0) | (cos_beta.hi <= -1.0)
+            degenerate = degenerate | ~((cos_beta.lo > -1.0) & (cos_beta.hi < 1.0))
+            q = arctan2(dy, dx) + leg.mode * cos_beta.arccos()
+            sin_beta = (1.0 - cos_beta.square()).sqrt()
+            rx = dx - l1 * q.cos()
+            ry = dy - l1 * q.sin()
+            along_tangent = (-leg.mode * l1) * (distance * sin_beta)
+            grad_x, grad_y = rx / along_tangent, ry / along_tangent
+        else:
+            raise ValueError(f"no interval model for leg kind {type_}/{actuated}")
+    grad_phi = grad_y * lever_x - grad_x * lever_y
+    shape = np.shape(x.lo)
+    return _LegEnclosure(
+        q,
+        (grad_x, grad_y, grad_phi),
+        np.broadcast_to(unreachable, shape),
+        np.broadcast_to(degenerate, shape),
+    )
+
+
+def gradient_enclosure(design: RobotDesign, x: Interval, y: Interval, phi: Interval):
+    """dg/dp over the boxes ``x x y x phi`` (arrays (N,)): (lo (N, 3, 3), hi (N, 3, 3), the
+    joint values as 3 Intervals, unreachable (N,), degenerate (N,)); row i = leg i."""
+    cos_phi, sin_phi = phi.cos(), phi.sin()
+    legs = [leg_enclosure(leg, x, y, cos_phi, sin_phi) for leg in design.legs]
+    lo = np.stack([np.stack([g.lo for g in leg.gradient], axis=-1) for leg in legs], axis=-2)
+    hi = np.stack([np.stack([g.hi for g in leg.gradient], axis=-1) for leg in legs], axis=-2)
+    q = Interval(np.stack([leg.q.lo for leg in legs], -1), np.stack([leg.q.hi for leg in legs], -1))
+    unreachable = np.any([leg.unreachable for leg in legs], axis=0)
+    degenerate = np.any([leg.degenerate for leg in legs], axis=0)
+    return lo, hi, q, unreachable, degenerate
+
+
+def _box(centre: np.ndarray, radius: np.ndarray) -> list[Interval]:
+    """The boxes centre +- radius (N, 3), outward rounded, as x, y, phi Intervals."""
+    return [
+        Interval(_down(centre[:, k] - radius[:, k]), _up(centre[:, k] + radius[:, k]))
+        for k in range(3)
+    ]
+
+
+def _revolute(design: RobotDesign) -> np.ndarray:
+    return np.array([not leg.actuated_is_prismatic for leg in design.legs])
+
+
+def _joint_difference(design: RobotDesign, a: Interval, b: Interval) -> Interval:
+    """a - b (N, 3), revolute joints reduced by the multiple of 2 pi that brings the middle
+    of the difference into [-pi, pi] (angle intervals come from arctan2 about other centres)."""
+    difference = a - b
+    turns = np.where(_revolute(design), np.round(difference.mid / (2.0 * np.pi)), 0.0)
+    shift = turns * (2.0 * np.pi)  # exact enough: covered by the outward subtraction below
+    slack = np.abs(turns) * 1e-15 * 2.0 * np.pi
+    return Interval(_down(difference.lo - shift - slack), _up(difference.hi - shift + slack))
+
+
+def _limits_crossed(design: RobotDesign, q: Interval) -> np.ndarray:
+    """(N,) True where some joint's box [q - eps, q + eps] may leave its limits."""
+    crossed = np.zeros(q.lo.shape[0], dtype=bool)
+    for i, (leg, eps) in enumerate(zip(design.legs, design.eps, strict=True)):
+        low, high = leg.joint_limits
+        if not (np.isfinite(low) or np.isfinite(high)):
+            continue
+        lo, hi = q.lo[:, i], q.hi[:, i]
+        if not leg.actuated_is_prismatic:
+            # the analysis wraps revolute angles into the limits' window (legs._wrap_into):
+            # shift each interval by the multiple of 2 pi that the window gives its middle
+            centre = 0.5 * (low + high) if np.isfinite(low) and np.isfinite(high) else 0.0
+            middle = 0.5 * (lo + hi)
+            shift = centre + np.mod(middle - centre + np.pi, 2.0 * np.pi) - np.pi - middle
+            lo, hi = lo + shift - 1e-12, hi + shift + 1e-12
+        crossed |= ~((lo - eps >= low) & (hi + eps <= high))
+    return crossed
+
+
+def point_jacobian(design: RobotDesign, poses: np.ndarray):
+    """(dg/dp (N, 3, 3), g as an Interval (N, 3)) at points (N, 3), and its inverse Y."""
+    g_lo, g_hi, q, _, _ = gradient_enclosure(
+        design, *[Interval.point(poses[:, k]) for k in range(3)]
+    )
+    g = 0.5 * (g_lo + g_hi)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        inverse = adjugate3(g) / det3(g)[:, None, None]
+    return g, q, inverse
+
+
+def _krawczyk(design, centre, inverse, difference_mid, difference_rad, trial):
+    """Krawczyk's test on X = centre +- D for the equations g(p) = v, v in an interval V with
+    g(centre) - V = difference (mid, rad), all (N, 3). Returns (proven (N,), K radius about
+    the point centre - Y mid (N, 3), that point (N, 3), |I - Y G(X)| (N, 3, 3))."""
+    shift = np.einsum("nij,nj->ni", inverse, difference_mid)
+    shift_rad = np.abs(inverse) @ difference_rad[..., None]
+    shift_rad = shift_rad[..., 0]
+    rounding = ROUNDING_MARGIN * (np.abs(inverse) @ np.abs(difference_mid)[..., None])[..., 0]
+    g_lo, g_hi, _, _, degenerate = gradient_enclosure(design, *_box(centre, trial))
+    magnitude = _contraction_magnitude(inverse, g_lo, g_hi)
+    radius = (shift_rad + rounding + np.einsum("nij,nj->ni", magnitude, trial)) * (
+        1.0 + ROUNDING_MARGIN
+    )
+    reach = (np.abs(shift) + radius) * (1.0 + ROUNDING_MARGIN)
+    proven = ~degenerate & np.isfinite(reach).all(axis=1) & (reach < trial).all(axis=1)
+    return proven, radius, centre - shift, magnitude
+
+
+#: Newton steps (in joint space, with the point inverse) towards the centre solution.
+NEWTON_STEPS = 8
+
+_CORNER_SIGNS = np.array([[1.0 if (i >> b) & 1 else -1.0 for b in range(3)] for i in range(8)])
+
+
+@dataclass(frozen=True)
+class ItemBounds:
+    """Bounds over N items, each a cell of nominal poses times a sub-box of joint errors.
+
+    Attributes:
+        reason: (N,) :class:`CellReason` codes; the bounds hold where it is CERTIFIED.
+        position, orientation: (N,) upper bounds of |d_xy| [m] and |d_phi| [rad] over the item.
+        centre_error: (N, 3) d*, the error at the item's centre (nominal pose and joint errors).
+        box_radius: (N, 3) D: for every (p0, dq) of the item the actual pose is the only one in
+            p0 + d* + [-D, D] [m, m, rad].
+        enclosure_radius: (N, 3) K <= D: it lies in p0 + d* + [-K, K].
+        dq_image: (N, 3) |Y_j| r_j, the size in pose space of each joint-error half width
+            (position part [m]; for choosing what to halve).
+    """
+
+    reason: np.ndarray
+    position: np.ndarray
+    orientation: np.ndarray
+    centre_error: np.ndarray
+    box_radius: np.ndarray
+    enclosure_radius: np.ndarray
+    dq_image: np.ndarray
+
+
+def item_bounds(
+    design: RobotDesign, cells: np.ndarray, dq_lo: np.ndarray, dq_hi: np.ndarray
+) -> ItemBounds:
+    """Certified bounds over items: ``cells`` (N, 6) as x_lo, x_hi, y_lo, y_hi, phi_lo,
+    phi_hi [m, rad] and joint-error sub-boxes ``dq_lo``, ``dq_hi`` (N, 3) [rad or m].
+
+    With d* the error at the item's centre (p_c, dq_c) and Y = (dg/dp)^-1 at p_c + d*, the
+    error of (p0, dq) is d = d* + delta where g(p0 + d* + delta) - g(p0) = dq. By the mean value
+    theorem, w = g(p0 + d*) - g(p0) lies in G2 d* (G2 over the hull of cell and cell + d*) and
+    in dq_c + n + (G_a - G_b)(p0 - p_c) (n = g(p_c + d*) - g(p_c) - dq_c, Newton's residual,
+    G_a over cell + d*, G_b over the cell): in the intersection [w] of both enclosures. With
+    g(p0 + d* + delta) - g(p0 + d*) = G1 delta, G1 in G(E), E = cell + d* + [-D, D]:
+
+        delta = Y (dq - dq_c) + c0 + rho,  c0 = Y (dq_c - mid [w]),
+        |rho| <= s + |I - Y G(E)| K,  s = |Y| rad [w],
+
+    and Krawczyk's test |c0| + |Y| r + s + |I - Y G(E)| D = K < D
+    proves that delta is unique in [-D, D] and lies in [-K, K]. The bound is the largest norm
+    of d* + c0 + Y (dq - dq_c) over the 8 corners of the sub-box, plus |rho|.
+    """
+    count = cells.shape[0]
+    x, y, phi = (Interval.hull(cells[:, 2 * k], cells[:, 2 * k + 1]) for k in range(3))
+    centre = np.stack([x.mid, y.mid, phi.mid], axis=1)
+    dq_centre = 0.5 * (dq_lo + dq_hi)
+    dq_half = _up(np.maximum(dq_hi - dq_centre, dq_centre - dq_lo))
+
+    b_lo, b_hi, q_cell, unreachable, degenerate = gradient_enclosure(design, x, y, phi)
+    limits = _limits_crossed(design, q_cell)
+
+    # d*: g(p_c + d*) = g(p_c) + dq_c, by Newton in joint space
+    _, q_centre, inverse = point_jacobian(design, centre)
+    target = Interval(q_centre.lo + dq_centre, q_centre.hi + dq_centre)
+    with np.errstate(invalid="ignore", over="ignore"):
+        star = centre + np.einsum("nij,nj->ni", inverse, dq_centre)
+        for _ in range(NEWTON_STEPS):
+            _, q_star, inverse = point_jacobian(design, star)
+            star = star - np.einsum(
+                "nij,nj->ni", inverse, _joint_difference(design, q_star, target).mid
+            )
+        _, _, inverse = point_jacobian(design, star)
+        centre_error = star - centre
+    inverse_abs = np.abs(inverse)
+    usable = np.isfinite(inverse).all(axis=(1, 2)) & np.isfinite(centre_error).all(axis=1)
+    centre_error = np.where(usable[:, None], centre_error, 0.0)
+    inverse = np.where(usable[:, None, None], inverse, 0.0)
+    inverse_abs = np.abs(inverse)
+
+    # w = g(p0 + d*) - g(p0) over the cell, enclosed two ways and intersected:
+    # (1) one mean value over the hull of cell and cell + d*: w in G2 d* (tight for small d*);
+    # (2) w = dq_c + n + (G_a - G_b)(p0 - p_c), n = g(p_c + d*) - g(p_c) - dq_c Newton's
+    #     residual, G_a in G(cell + d*), G_b in G(cell) (tight for small cells: it shrinks with
+    #     the cell, not with |d*|^2, so large errors near singularities still get tight bounds)
+    half = np.stack([_half_width(v) for v in (x, y, phi)], axis=1)
+    error_abs = np.abs(centre_error)
+    hull = [
+        Interval(
+            _down(np.minimum(v.lo, v.lo + centre_error[:, k])),
+            _up(np.maximum(v.hi, v.hi + centre_error[:, k])),
+        )
+        for k, v in enumerate((x, y, phi))
+    ]
+    g2_lo, g2_hi, _, _, hull_degenerate = gradient_enclosure(design, *hull)
+    g2_mid = 0.5 * (g2_lo + g2_hi)
+    g2_rad = _up(np.maximum(g2_hi - g2_mid, g2_mid - g2_lo))
+    first_mid = np.einsum("nij,nj->ni", g2_mid, centre_error)
+    first_rad = (
+        np.einsum("nij,nj->ni", g2_rad, error_abs)
+        + ROUNDING_MARGIN * np.einsum("nij,nj->ni", np.abs(g2_mid), error_abs)
+    ) * (1.0 + ROUNDING_MARGIN)
+    moved = [
+        Interval(_down(v.lo + centre_error[:, k]), _up(v.hi + centre_error[:, k]))
+        for k, v in enumerate((x, y, phi))
+    ]
+    a_lo, a_hi, _, _, moved_degenerate = gradient_enclosure(design, *moved)
+    slope_change = np.maximum(np.abs(a_hi - b_lo), np.abs(a_lo - b_hi))  # |G_a - G_b| bound
+    _, q_moved, _ = point_jacobian(design, centre + centre_error)
+    newton_residual = _joint_difference(design, q_moved, target)
+    second_mid = dq_centre + newton_residual.mid
+    second_rad = (
+        _half_width(newton_residual)
+        + np.einsum("nij,nj->ni", slope_change, half)
+        + ROUNDING_MARGIN * np.abs(second_mid)
+    ) * (1.0 + ROUNDING_MARGIN)
+    w_lo = _down(np.maximum(first_mid - first_rad, second_mid - second_rad))
+    w_hi = _up(np.minimum(first_mid + first_rad, second_mid + second_rad))
+    w_mid = 0.5 * (w_lo + w_hi)
+    w_rad = _up(np.maximum(w_hi - w_mid, w_mid - w_lo))
+    offset = np.einsum("nij,nj->ni", inverse, dq_centre - w_mid)  # c0
+    rounding = ROUNDING_MARGIN * np.einsum(
+        "nij,nj->ni", inverse_abs, np.abs(dq_centre) + np.abs(w_mid)
+    )
+    spread = np.einsum("nij,nj->ni", inverse_abs, w_rad)
+    fixed = (np.abs(offset) + rounding + spread + np.einsum("nij,nj->ni", inverse_abs, dq_half)) * (
+        1.0 + ROUNDING_MARGIN
+    )
+    # an empty intersection would mean a broken enclosure: never certify then
+    usable &= (w_lo <= w_hi).all(axis=1)
+    g2_degenerate = moved_degenerate | hull_degenerate
+
+    trial = INFLATION * fixed + 1e-300
+    proven = np.zeros(count, dtype=bool)
+    box_radius = np.full((count, 3), np.nan)
+    enclosure_radius = np.full((count, 3), np.nan)
+    contraction = np.full((count, 3, 3), np.nan)
+    pending = usable & ~(unreachable | degenerate | limits | g2_degenerate)
+    pending &= np.isfinite(fixed).all(axis=1)
+    for _ in range(KRAWCZYK_TRIES):
+        index = np.flatnonzero(pending)
+        if index.size == 0:
+            break
+        grown = [
+            Interval(
+                _down(v.lo[index] + centre_error[index, k] - trial[index, k]),
+                _up(v.hi[index] + centre_error[index, k] + trial[index, k]),
+            )
+            for k, v in enumerate((x, y, phi))
+        ]
+        e_lo, e_hi, _, _, e_degenerate = gradient_enclosure(design, *grown)
+        magnitude = _contraction_magnitude(inverse[index], e_lo, e_hi)
+        radius = (fixed[index] + np.einsum("nij,nj->ni", magnitude, trial[index])) * (
+            1.0 + ROUNDING_MARGIN
+        )
+        ok = ~e_degenerate & np.isfinite(radius).all(axis=1) & (radius < trial[index]).all(1)
+        done = index[ok]
+        proven[done] = True
+        box_radius[done] = trial[done]
+        enclosure_radius[done] = radius[ok]
+        contraction[done] = magnitude[ok]
+        pending[done] = False
+        retry = index[~ok]
+        bigger = np.where(np.isfinite(radius[~ok]), radius[~ok], 0.0)
+        trial[retry] = INFLATION * np.maximum(bigger, trial[retry])
+
+    remainder = (spread + rounding + np.einsum("nij,nj->ni", contraction, enclosure_radius)) * (
+        1.0 + ROUNDING_MARGIN
+    )
+    linear_centre = centre_error + offset
+    corners = dq_half[:, None, :] * _CORNER_SIGNS  # (N, 8, 3)
+    linear = linear_centre[:, None, :] + np.einsum("nij,nvj->nvi", inverse, corners)
+    scale = np.abs(linear_centre) + np.einsum("nij,nj->ni", inverse_abs, dq_half)
+    planar = np.hypot(linear[..., 0], linear[..., 1]).max(axis=1)
+    position = (
+        planar
+        + np.hypot(remainder[:, 0], remainder[:, 1])
+        + ROUNDING_MARGIN * np.hypot(scale[:, 0], scale[:, 1])
+    ) * (1.0 + ROUNDING_MARGIN)
+    orientation = (
+        np.abs(linear_centre[:, 2])
+        + np.einsum("nj,nj->n", inverse_abs[:, 2, :], dq_half)
+        + remainder[:, 2]
+        + ROUNDING_MARGIN * scale[:, 2]
+    ) * (1.0 + ROUNDING_MARGIN)
+    dq_image = np.hypot(inverse[:, 0, :], inverse[:, 1, :]) * dq_half
+
+    reason = np.zeros(count, dtype=np.int8)
+    reason[~proven] = CellReason.NOT_PROVEN
+    reason[~proven & _determinant_sign_changes(design, x, y, phi)] = CellReason.TYPE2
+    reason[degenerate | (g2_degenerate & ~proven)] = CellReason.TYPE1
+    reason[limits] = CellReason.JOINT_LIMITS
+    reason[unreachable] = CellReason.UNREACHABLE
+    proven = reason == CellReason.CERTIFIED
+    return ItemBounds(
+        reason=reason,
+        position=np.where(proven, position, np.nan),
+        orientation=np.where(proven, orientation, np.nan),
+        centre_error=centre_error,
+        box_radius=box_radius,
+        enclosure_radius=enclosure_radius,
+        dq_image=dq_image,
+    )
+
+
+def _half_width(interval: Interval) -> np.ndarray:
+    """An upper bound of the distance from ``interval.mid`` to either end."""
+    mid = interval.mid
+    return _up(np.maximum(interval.hi - mid, mid - interval.lo))
+
+
+def _determinant_sign_changes(design, x, y, phi) -> np.ndarray:
+    """(N,) True where det(dg/dp) has other signs at the cell's vertices than at its centre:
+    the cell then holds a Type 2 singularity (or a Type 1 one, flagged first), by continuity."""
+    centre = [Interval.point(v.mid) for v in (x, y, phi)]
+    c_lo, c_hi, _, _, _ = gradient_enclosure(design, *centre)
+    det_centre = det3(0.5 * (c_lo + c_hi))
+    changes = np.zeros(det_centre.shape, dtype=bool)
+    for vx in (x.lo, x.hi):
+        for vy in (y.lo, y.hi):
+            for vphi in (phi.lo, phi.hi):
+                vertex = [Interval.point(v) for v in (vx, vy, vphi)]
+                g_lo, g_hi, _, _, _ = gradient_enclosure(design, *vertex)
+                changes |= det3(0.5 * (g_lo + g_hi)) * det_centre < 0.0
+    return changes
+
+
+def _contraction_magnitude(inverse: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> np.ndarray:
+    """An upper bound of |I - Y G| over G in [g_lo, g_hi], (N, 3, 3), rounding included:
+    |I - Y G_mid| + |Y| G_rad, plus a margin covering the float products and sums."""
+    g_mid = 0.5 * (g_lo + g_hi)
+    g_rad = _up(np.maximum(g_hi - g_mid, g_mid - g_lo))
+    identity = np.eye(3)
+    inverse_abs = np.abs(inverse)
+    magnitude = np.abs(identity - inverse @ g_mid) + inverse_abs @ g_rad
+    rounding = ROUNDING_MARGIN * (identity + inverse_abs @ np.abs(g_mid) + inverse_abs @ g_rad)
+    return (magnitude + rounding) * (1.0 + ROUNDING_MARGIN)
