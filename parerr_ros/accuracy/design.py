@@ -210,6 +210,24 @@ def builtin_robots() -> dict[str, Path]:
     return found
 
 
+def design_source(name_or_path: str | Path, folder: Path | None = None) -> Path:
+    """The one design-name lookup: the YAML file of a built-in design name, else the path
+    (a relative one taken in ``folder`` when given). The file may not exist: see
+    :func:`unknown_design_text`."""
+    text = str(name_or_path)
+    builtin = builtin_robots().get(text)
+    if builtin is not None:
+        return builtin
+    path = Path(text)
+    return folder / path if folder is not None and not path.is_absolute() else path
+
+
+def unknown_design_text(name_or_path: str | Path) -> str:
+    """Why ``name_or_path`` names no design (for an error naming the built-in ones)."""
+    names = ", ".join(sorted(builtin_robots())) or "none found"
+    return f"{str(name_or_path)!r} is neither a built-in design ({names}) nor a file"
+
+
 def load_design(name_or_path: str | Path) -> RobotDesign:
     """Load a built-in design by name (e.g. ``paper-3prr``) or a YAML file by path.
 
@@ -221,13 +239,9 @@ def load_design(name_or_path: str | Path) -> RobotDesign:
     import yaml  # Only this loader needs YAML; the numerics stay numpy-only.
 
     text = str(name_or_path)
-    builtins = builtin_robots()
-    path = builtins.get(text, Path(text))
+    path = design_source(text)
     if not path.is_file():
-        names = ", ".join(sorted(builtins)) or "none found"
-        raise DesignError(
-            [("robot", f"{text!r} is neither a built-in design ({names}) nor a file")], text
-        )
+        raise DesignError([("robot", unknown_design_text(text))], text)
     too_large = DesignError(
         [("<file>", f"larger than {MAX_DESIGN_FILE_BYTES} bytes, the bound on a design file")],
         str(path),

@@ -14,7 +14,6 @@ every function here against ``rclpy.serialization`` on random messages.
 
 from __future__ import annotations
 
-import math
 import struct
 
 _ENCAPSULATION_LE = b"\x00\x01\x00\x00"
@@ -120,6 +119,3 @@ def stamp_of_header(header: bytes) -> tuple[int, int]:
     """``(sec, nanosec)`` of a serialized header."""
     sec, nanosec = struct.unpack_from("<iI", header, 0)
     return sec, nanosec
-
-
-NAN3 = (math.nan, math.nan, math.nan)

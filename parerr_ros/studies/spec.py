@@ -55,7 +55,8 @@ from typing import Any
 
 import numpy as np
 
-from parerr_ros.accuracy import DesignError, builtin_robots, design_from_mapping
+from parerr_ros.accuracy import DesignError, design_from_mapping
+from parerr_ros.accuracy.design import design_source, unknown_design_text
 
 from .params import FAMILY, FAMILY_LEG_TYPES, PathError, get_path, parse_path
 from .spec_model import (
@@ -149,13 +150,9 @@ def _read_base(value: Any, folder: Path | None, check: FieldCheck) -> tuple[str,
     if not isinstance(value, str) or not value.strip():
         check.fail("base", f"required: a built-in design name or a design file (got {value!r})")
         return "", {}
-    builtins = builtin_robots()
-    path = builtins.get(value) or Path(value)
-    if not path.is_absolute() and value not in builtins and folder is not None:
-        path = folder / path
+    path = design_source(value, folder)
     if not path.is_file():
-        names = ", ".join(sorted(builtins))
-        check.fail("base", f"{value!r} is neither a built-in design ({names}) nor a file")
+        check.fail("base", unknown_design_text(value))
         return value, {}
     try:
         mapping = yaml.safe_load(path.read_text())

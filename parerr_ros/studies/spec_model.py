@@ -9,6 +9,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..accuracy.design import METHODS  # noqa: F401 - spec.py's, from the one list
 from ..accuracy.field_check import FieldCheck as CoreFieldCheck
 from ..accuracy.field_check import FieldProblemsError
 from .scoring import count_names, metric_names
@@ -25,7 +26,6 @@ OBJECTIVES = (
 )
 #: Metrics that can be bounded in ``constraints.max`` / ``constraints.min``.
 METRICS = (*OBJECTIVES, "fraction_ok", "min_singularity_measure")
-METHODS = ("corners", "edges", "auto", "exhaustive")
 #: Largest number of required-workspace nodes per orientation.
 MAX_NODES = 2_000_000
 
