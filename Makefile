@@ -111,11 +111,15 @@ $(VENV)/.stamp-pkg: $(PKG_SOURCES) $(VENV)/.stamp-deps
 # The compiled kernel (~1 min): the corner kernel built ahead of time into an extension
 # module (a corners-only process then does not import numba), and the JIT kernels compiled
 # into numba's on-disk cache, so that the node's first start and the first test do not pay.
-KERNEL_SOURCES := $(addprefix parerr_ros/accuracy/,_kernel_layout.py _kernel_legs.py \
-                    _kernel_analysis.py _kernel_corners.py _kernel_ahead.py kinematics.py results.py)
+# The sources: kernel_build.KERNEL_SOURCES, the one list (its quoted names, one per line).
+KERNEL_SOURCES := $(addprefix parerr_ros/accuracy/,$(shell sed -n \
+    '/^KERNEL_SOURCES = (/,/^)/s/^ *"\([A-Za-z0-9_]*\.py\)",$$/\1/p' parerr_ros/accuracy/kernel_build.py))
 $(VENV)/.stamp-kernel: $(KERNEL_SOURCES) tools/build_kernel.py $(VENV)/.stamp-pkg
 	$(PY) tools/build_kernel.py
 	touch $@
+
+print-kernel-sources:  # the list as make reads it (test_kernel_ahead checks it)
+	@echo $(KERNEL_SOURCES)
 
 lint: setup
 	$(VENV)/bin/ruff check .

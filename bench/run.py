@@ -229,9 +229,9 @@ def kernel_bounds(name: str, design, poses: np.ndarray, rate: float, threads: in
     cores = len(os.sched_getaffinity(0))
     # Per pose: 3 inputs + 16 + 11 bytes of output columns, ~160 B; a few MB/s per thread.
     traffic = rate * (3 * 8 + 16 * 8 + 11) / 1e6
-    from parerr_ros.accuracy import _kernel_ahead
+    from parerr_ros.accuracy import kernel_build
 
-    which = "built ahead of time" if _kernel_ahead.corner_poses() is not None else "JIT"
+    which = "built ahead of time" if kernel_build.ahead_corner_kernel() is not None else "JIT"
     report(
         "bound",
         f"{name}: corner kernel ({which}) bound by its arithmetic: Newton at the corners in "

@@ -19,6 +19,7 @@ from parerr_ros.accuracy import (
     design_from_mapping,
     kinematics,
     local_max_errors,
+    rpr_closed_form,
 )
 from parerr_ros.accuracy.box import box_edge_points, pose_errors
 
@@ -59,7 +60,7 @@ def _tracked_closed_form(design, pose, unit_points, steps=1000):
     dq = unit_points * design.eps
     current = np.repeat(pose[None], len(dq), axis=0)
     for t in np.linspace(0.0, 1.0, steps + 1)[1:]:
-        current = kinematics.rpr_closed_form_nearest(design, q0 + t * dq, current)
+        current = rpr_closed_form.rpr_closed_form_nearest(design, q0 + t * dq, current)
     return current
 
 

@@ -1,11 +1,14 @@
 """Kinematics checked against independent computations: round trips, finite differences,
 a closed form, numpy's solver and scipy's fsolve."""
 
+import re
+
 import numpy as np
 import pytest
 from scipy.optimize import fsolve
 
-from parerr_ros.accuracy import design_from_mapping, kinematics
+from parerr_ros.accuracy import design_from_mapping, kinematics, rpr_closed_form
+from parerr_ros.accuracy.legs import LegGeometry
 from parerr_ros.accuracy.workspace import grid_points
 
 
@@ -150,12 +153,12 @@ def test_rpr_closed_form_agrees_with_newton(rpr):
         q = kinematics.inverse_kinematics(rpr, poses)
         rng = np.random.default_rng(5)
         q_moved = q + rng.choice([-1.0, 1.0], q.shape) * rpr.eps
-        closed = kinematics.rpr_closed_form_nearest(rpr, q_moved, poses)
+        closed = rpr_closed_form.rpr_closed_form_nearest(rpr, q_moved, poses)
         newton, converged = kinematics.direct_kinematics_newton(rpr, q_moved, poses)
         assert converged.all()
         np.testing.assert_allclose(closed, newton, rtol=0, atol=1e-12)
         # Both roots solve the closure equations; the other root is a different assembly.
-        both = kinematics.rpr_closed_form_solutions(rpr, q_moved)
+        both = rpr_closed_form.rpr_closed_form_solutions(rpr, q_moved)
         for root in range(2):
             residual = kinematics.closure_residual(rpr, both[:, root], q_moved)
             assert np.nanmax(np.abs(residual)) < 1e-12
@@ -173,3 +176,11 @@ def test_newton_agrees_with_fsolve_on_the_3prr(prr):
             lambda x, n=n: kinematics.closure_residual(prr, x, q_moved[n]), poses[n], xtol=1e-13
         )
         np.testing.assert_allclose(newton[n], reference, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("kind", [("RPP", 0), ("RRR", 1), ("PRR", 2)])
+def test_an_unknown_leg_kind_is_an_error_naming_it(kind):
+    """Every leg model dispatches on the kind; an unknown one must not be computed as the
+    last model in the list (RRR)."""
+    with pytest.raises(ValueError, match=re.escape(repr(kind))):
+        LegGeometry(kind=kind, base=np.zeros(2), platform=np.array([0.1, 0.0]))

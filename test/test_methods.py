@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import fsolve
 
-from parerr_ros.accuracy import Status, kinematics, load_design, local_max_errors
+from parerr_ros.accuracy import Status, kinematics, load_design, local_max_errors, rpr_closed_form
 from parerr_ros.accuracy.box import box_corners, box_edge_points
 from parerr_ros.accuracy.workspace import grid_points
 
@@ -62,7 +62,7 @@ def test_3rpr_corner_maxima_match_closed_form(rpr):
     result = local_max_errors(rpr, poses, "corners")
     q0 = kinematics.inverse_kinematics(rpr, poses)
     corners = box_corners() * rpr.eps
-    solved = kinematics.rpr_closed_form_nearest(
+    solved = rpr_closed_form.rpr_closed_form_nearest(
         rpr, q0[:, None] + corners, np.repeat(poses[:, None], 8, 1)
     )
     offsets = solved - poses[:, None]

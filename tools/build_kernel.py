@@ -2,9 +2,9 @@
 """Build the compiled kernel for this venv (``make setup``, stamp ``.stamp-kernel``).
 
 1. The corner kernel ahead of time: numba's ``pycc`` compiles
-   :func:`parerr_ros.accuracy._kernel_corners.corner_poses` for this machine's CPU into the
-   extension module ``parerr_ros/accuracy/_corners_ahead*.so`` and writes its key file
-   (:func:`parerr_ros.accuracy._kernel_ahead.build_key`); a process that only needs corners
+   the JIT corner kernel (``kernel_build.jit_kernels().corner_poses``) for this machine's CPU
+   into the extension module ``parerr_ros/accuracy/_corners_ahead*.so`` and writes its key file
+   (:func:`parerr_ros.accuracy.kernel_build.build_key`); a process that only needs corners
    then runs without importing numba. Skipped, with a note, where it cannot be built (no C
    compiler): the JIT kernel is used then.
 2. The JIT kernels into numba's on-disk cache, so that the node's first start and the first
@@ -23,24 +23,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-#: numba types of corner_poses(prm, kinds, poses, fout, iout, stats).
-CORNER_SIGNATURE = (
-    "void(float64[::1], int64[::1], float64[:, ::1], float64[:, ::1], uint8[:, ::1], int64[::1])"
-)
-
 
 def build_ahead() -> bool:
-    from parerr_ros.accuracy import _kernel_ahead, _kernel_corners
+    from parerr_ros.accuracy import kernel_build
 
-    package = Path(_kernel_ahead.__file__).parent
-    _kernel_ahead.KEY_FILE.unlink(missing_ok=True)  # stale until the new module is in place
+    package = kernel_build.HERE
+    key_file = kernel_build.ahead_key_file()
+    key_file.unlink(missing_ok=True)  # stale until the new module is in place
+    corner_poses = kernel_build.jit_kernels().corner_poses
     with warnings.catch_warnings():
         # pycc is "pending deprecation" in numba 0.57+, with no replacement released yet.
         warnings.simplefilter("ignore")
         from numba.pycc import CC
         from numba.pycc import compiler as pycc_compiler
 
-        # pycc takes no options: set the JIT kernel's own (_kernel_legs.jit: nogil=True,
+        # pycc takes no options: set the JIT kernel's own (kernel modules' jit: nogil=True,
         # error_model="numpy") in the flags it compiles with, for this build only. Without
         # them the wrapper would hold the GIL, and a division by zero (a singular 3x3 system)
         # would raise instead of giving inf/NaN as the JIT kernel does.
@@ -51,25 +48,25 @@ def build_ahead() -> bool:
                 self.error_model = "numpy"
 
         pycc_compiler.Flags = JitKernelFlags
-        compiler = CC(_kernel_ahead.MODULE_NAME)
+        compiler = CC(kernel_build.AHEAD_MODULE_NAME)
         compiler.output_dir = str(package)
         compiler.target_cpu = "host"  # the JIT kernel's target too: the same code
         compiler.verbose = False
-        compiler.export("corner_poses", CORNER_SIGNATURE)(_kernel_corners.corner_poses.py_func)
+        signature = kernel_build.CORNER_SIGNATURE
+        compiler.export("corner_poses", signature)(corner_poses.py_func)
         try:
             compiler.compile()
         except Exception as error:  # no C compiler or linker: the JIT kernel will do
             print(f"build_kernel: corner kernel not built ahead of time ({error})")
             return False
-    _kernel_ahead.KEY_FILE.write_text(_kernel_ahead.build_key() + "\n")
+    key_file.write_text(kernel_build.build_key() + "\n")
     return True
 
 
 def warm_jit() -> None:
-    from parerr_ros.accuracy import SinglePoseEvaluator, load_design
-    from parerr_ros.accuracy._compiled_backend import _jit
+    from parerr_ros.accuracy import SinglePoseEvaluator, kernel_build, load_design
 
-    _jit()
+    kernel_build.jit_kernels()
     for name in ("paper-3rpr", "paper-3prr"):
         for method in (None, "corners"):
             SinglePoseEvaluator(load_design(name), method)

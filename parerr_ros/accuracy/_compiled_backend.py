@@ -9,7 +9,7 @@ chosen by :func:`.methods.select_backend` (``corners``, ``edges`` and ``auto`` o
 ``PARERR_THREADS=n`` limits the threads.
 
 numba is imported with the JIT kernels, on first use: ``corners`` runs the same kernel
-compiled ahead of time (:mod:`._kernel_ahead`) when ``make setup`` built it, without numba.
+compiled ahead of time (:mod:`.kernel_build`) when ``make setup`` built it, without numba.
 """
 
 from __future__ import annotations
@@ -18,12 +18,10 @@ import functools
 import importlib.util
 import os
 import threading
-import types
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from . import _kernel_ahead
 from ._kernel_layout import (
     F_DIRVAR,
     F_MAXORI,
@@ -47,6 +45,7 @@ from ._kernel_layout import (
 )
 from .box import box_edge_interiors
 from .design import RobotDesign
+from .kernel_build import ahead_corner_kernel, jit_kernels, numba_disabled
 from .results import PoseErrors, detail_text
 
 NAME = "compiled"
@@ -55,32 +54,13 @@ NAME = "compiled"
 METHODS = tuple(METHOD_CODES)
 
 #: numba installed and not disabled by ``PARERR_NO_NUMBA`` (checked without importing it).
-AVAILABLE = (
-    os.environ.get("PARERR_NO_NUMBA", "").strip() in ("", "0")
-    and importlib.util.find_spec("numba") is not None
-)
-
-_jit_kernels: types.SimpleNamespace | None = None
-
-
-def _jit() -> types.SimpleNamespace:
-    """The JIT kernels (``analyse_poses``, ``corner_poses``), imported with numba on first use."""
-    global _jit_kernels
-    if _jit_kernels is None:
-        from . import _kernel_analysis, _kernel_corners, _kernel_legs
-
-        if not _kernel_legs.AVAILABLE:
-            raise ImportError("numba is installed but failed to import: the compiled backend")
-        _jit_kernels = types.SimpleNamespace(
-            analyse_poses=_kernel_analysis.analyse_poses, corner_poses=_kernel_corners.corner_poses
-        )
-    return _jit_kernels
+AVAILABLE = not numba_disabled() and importlib.util.find_spec("numba") is not None
 
 
 def _corner_kernel():
     """The ``corners`` kernel: the one compiled ahead of time when it was built from these
     sources (no numba import), else the JIT one. Both are the same compiled code."""
-    return _kernel_ahead.corner_poses() or _jit().corner_poses
+    return ahead_corner_kernel() or jit_kernels().corner_poses
 
 
 def prepare(method: str) -> None:
@@ -89,7 +69,7 @@ def prepare(method: str) -> None:
     if method == "corners":
         _corner_kernel()
     else:
-        _jit()
+        jit_kernels()
 
 
 #: Poses per task when a call is split over threads (small enough to balance the load of
@@ -157,16 +137,18 @@ def _pack(design: RobotDesign) -> tuple[np.ndarray, np.ndarray]:
     return entry[1], entry[2]
 
 
-def _kernel(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats) -> None:
+def _kernel(params, kinds, poses, method_code, interior, n_inner, fout, iout, stats) -> None:
     """One kernel call on a block: the corners-only kernel for ``corners``, else the full
     analysis."""
     if method_code == METHOD_CODES["corners"]:
-        _corner_kernel()(prm, kinds, poses, fout, iout, stats)
+        _corner_kernel()(params, kinds, poses, fout, iout, stats)
     else:
-        _jit().analyse_poses(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
+        jit_kernels().analyse_poses(
+            params, kinds, poses, method_code, interior, n_inner, fout, iout, stats
+        )
 
 
-def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
+def _run_kernel(params, kinds, poses, method_code, interior, n_inner):
     """Kernel outputs (fout, iout) for poses (N, 3), split over threads when worth it."""
     count = len(poses)
     fout = np.empty((count, N_FLOAT_OUT))
@@ -174,7 +156,7 @@ def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
     threads = thread_count()
     if threads == 1 or count < 2 * THREAD_BLOCK_POSES:
         stats = np.zeros(4, dtype=np.int64)
-        _kernel(prm, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
+        _kernel(params, kinds, poses, method_code, interior, n_inner, fout, iout, stats)
         _add_newton_stats(stats)
         return fout, iout
     block = max(THREAD_BLOCK_POSES, -(-count // (8 * threads)))
@@ -183,7 +165,15 @@ def _run_kernel(prm, kinds, poses, method_code, interior, n_inner):
         rows = slice(start, start + block)
         stats = np.zeros(4, dtype=np.int64)
         _kernel(
-            prm, kinds, poses[rows], method_code, interior, n_inner, fout[rows], iout[rows], stats
+            params,
+            kinds,
+            poses[rows],
+            method_code,
+            interior,
+            n_inner,
+            fout[rows],
+            iout[rows],
+            stats,
         )
         return stats
 
@@ -206,11 +196,11 @@ def local_max_errors(
     design: RobotDesign, poses: np.ndarray, method: str, edge_points: int
 ) -> PoseErrors:
     """Local maximum errors at poses (N, 3), method in :data:`METHODS`; arguments validated."""
-    prm, kinds = _pack(design)
+    params, kinds = _pack(design)
     interior = _edge_interiors(method, edge_points)
     poses = np.ascontiguousarray(poses)
     fout, iout = _run_kernel(
-        prm, kinds, poses, METHOD_CODES[method], interior, max(0, edge_points - 2)
+        params, kinds, poses, METHOD_CODES[method], interior, max(0, edge_points - 2)
     )
     return decode(design, poses, method, edge_points, fout, iout)
 
@@ -218,7 +208,7 @@ def local_max_errors(
 def pose_evaluator(design: RobotDesign, method: str, edge_points: int):
     """A function (x, y, phi) -> :class:`PoseErrors` of that one pose, at the lowest latency
     (no threads; the design is packed once here). Thread-safe."""
-    prm, kinds = pack_design(design)
+    params, kinds = pack_design(design)
     interior = _edge_interiors(method, edge_points)
     n_inner = max(0, edge_points - 2)
     code = METHOD_CODES[method]
@@ -228,7 +218,7 @@ def pose_evaluator(design: RobotDesign, method: str, edge_points: int):
         fout = np.empty((1, N_FLOAT_OUT))
         iout = np.empty((1, N_INT_OUT), dtype=np.uint8)
         stats = np.zeros(4, dtype=np.int64)
-        _kernel(prm, kinds, poses, code, interior, n_inner, fout, iout, stats)
+        _kernel(params, kinds, poses, code, interior, n_inner, fout, iout, stats)
         return decode(design, poses, method, edge_points, fout, iout)
 
     return evaluate

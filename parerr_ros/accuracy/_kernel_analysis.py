@@ -1,4 +1,4 @@
-"""Compiled kernel, part 2: the per-pose analysis of corners / edges / auto, in stages.
+"""Compiled kernel: the per-pose analysis of ``edges`` and ``auto``, in stages.
 
 One call of :func:`analyse_poses` analyses a block of nominal poses completely, each pose in
 the stages below (numba inlines them into :func:`analyse_one`):
@@ -9,9 +9,12 @@ the stages below (numba inlines them into :func:`analyse_one`):
    (by continuation from X0, :func:`._kernel_legs.continuation`, where that fails);
 3. :func:`check_stage`: the singularity and convergence checks that end the analysis;
 4. :func:`wrench_stage` and :func:`direction_stage`: the section III conditions (``auto``);
-5. :func:`corner_maxima`, then for edges :func:`edge_stage`: the interior edge points, each
-   warm-started from the previous point of its edge as X_prev + J_prev (dq - dq_prev)
-   (then from X0 + J dq, then by continuation).
+5. :func:`corner_maxima`, then for edges :func:`._kernel_edges.edge_stage`: the interior edge
+   points, each warm-started from the previous point of its edge as X_prev + J_prev (dq -
+   dq_prev) (then from X0 + J dq, then by continuation).
+
+It runs the methods ``edges`` and ``auto``; ``corners`` has its own kernel
+(:mod:`._kernel_corners`).
 
 The arithmetic is the numpy backend's (:mod:`._numpy_backend`, :mod:`.kinematics`, :mod:`.legs`)
 formula for formula (the leg stage, :mod:`._kernel_legs`): both agree to rounding. Results go to
@@ -25,12 +28,12 @@ poses on several threads (never numba's own threading layer, not re-entrant acro
 from __future__ import annotations
 
 import math
-from pathlib import Path
+from collections import namedtuple
 
 import numpy as np
 
-from . import _kernel_layout, _kernel_legs, kinematics
-from ._kernel_layout import (  # noqa: F401 - the kernel modules import them from here
+from ._kernel_edges import edge_stage
+from ._kernel_layout import (
     F_DIRVAR,
     F_MAXORI,
     F_MAXPOS,
@@ -47,13 +50,9 @@ from ._kernel_layout import (  # noqa: F401 - the kernel modules import them fro
     I_REASON_LEG,
     I_STATUS,
     M_AUTO,
-    M_CORNERS,
     M_EDGES,
-    METHOD_CODES,
     N_FLOAT_OUT,
     N_INT_OUT,
-)
-from ._kernel_legs import (
     P_DIRTHR,
     P_EPS,
     P_HIGH,
@@ -64,6 +63,8 @@ from ._kernel_legs import (
     P_T2THR,
     RPR0,
     RRR,
+)
+from ._kernel_legs import (
     continuation,
     continuation_work,
     finite3,
@@ -77,32 +78,11 @@ from ._kernel_legs import (
     pose_distance,
     sign,
     sincos_near,
-    solve3,
     system,
     wrench_measures,
     zero_in_range,
 )
 from .results import MethodUsed, Reason, Status
-
-
-def drop_stale_cache(module_file: str, *inlined: str) -> None:
-    """numba's on-disk cache of a function watches only that function's own file: drop the
-    cached kernels of the kernel module ``module_file`` when a file whose functions they
-    inline (``_kernel_legs.py``, ``_kernel_layout.py``, ``kinematics.py`` and the files
-    ``inlined``) is newer."""
-    here = Path(module_file)
-    sources = (_kernel_legs.__file__, _kernel_layout.__file__, kinematics.__file__, *inlined)
-    try:
-        legs_changed = max(Path(f).stat().st_mtime for f in sources)
-        for index in (here.parent / "__pycache__").glob(f"{here.stem}.*.nbi"):
-            if index.stat().st_mtime < legs_changed:
-                index.unlink(missing_ok=True)
-    except OSError:  # pragma: no cover - read-only install: nothing is edited there
-        pass
-
-
-drop_stale_cache(__file__)
-drop_stale_cache(_kernel_legs.__file__)  # its own kernels inline kinematics.py's step bound
 
 # Codes of results.Status, results.MethodUsed and results.Reason (numba compile-time constants).
 S_UNREACHABLE = int(Status.UNREACHABLE)
@@ -122,61 +102,72 @@ R_TYPE1_MEASURE = int(Reason.TYPE1_MEASURE)
 R_CORNER_NO_CONVERGENCE = int(Reason.CORNER_NO_CONVERGENCE)
 R_EDGE_NO_CONVERGENCE = int(Reason.EDGE_NO_CONVERGENCE)
 
+#: Joint values of one pose (3,) each: q0 (nominal), q, sin q, cos q (a box point), dq,
+#: sin q0, cos q0.
+Joints = namedtuple("Joints", "q0 q sq cq dq sq0 cq0")
+#: Per corner (8 rows): pose (3), A (9, row-major), B (3), unit point (signs of dq / eps,
+#: 3), the first two rows of its forward Jacobian (6).
+CornerStore = namedtuple("CornerStore", "pose a b unit jacobian_rows")
+#: The analysis kernel's scratch, allocated once per call by :func:`analyse_poses`:
+#: ``system``: F, A, B and the continuation's work of one solve; ``nominal_jacobian``,
+#: ``corner_jacobian``: J0 and the J of a corner (9, row-major); ``joints``: :class:`Joints`;
+#: ``corners``: :class:`CornerStore`; ``wrench``: (9, 9) unit wrench directions and lever arms
+#: at the nominal pose and the corners; ``pair_values``: two (9,) rows of a leg pair's
+#: condition; ``edge``: along an edge, the previous pose, A, B, dq and the last two
+#: first-order steps.
+AnalysisScratch = namedtuple(
+    "AnalysisScratch",
+    "system nominal_jacobian corner_jacobian joints corners wrench pair_values edge",
+)
+
 # Leg pairs (i, j) of the section III conditions, results.LEG_PAIRS order.
 PAIR_I = (0, 0, 1)
 PAIR_J = (1, 2, 2)
 
-# Adams-Bashforth weights of the third-order warm start along an edge.
-AB3_0, AB3_1, AB3_2 = 23.0 / 12.0, 16.0 / 12.0, 5.0 / 12.0
-
 
 @jit
-def analyse_poses(prm, kinds, poses, method, interior, n_inner, fout, iout, stats):
-    """Analyse poses (N, 3); fills fout (N, N_FLOAT_OUT) and iout (N, N_INT_OUT, uint8).
+def analyse_poses(params, kinds, poses, method, interior, n_inner, float_out, int_out, stats):
+    """Analyse poses (N, 3); fills float_out (N, N_FLOAT_OUT) and int_out (N, N_INT_OUT, uint8).
 
     interior: (12 * n_inner, 3) interior edge points in units of eps, in the order of
     box.box_edge_interiors (edge by edge, along +axis); unused unless edges are needed.
     stats: int64 (4,), incremented by Newton steps and solves at corners, then at edge points.
     """
-    # Scratch, allocated once per block. fab: F, A (row-major 3x3), diag B of one solve,
-    # and the continuation's scratch.
-    fab = (np.empty(3), np.empty(9), np.empty(3), continuation_work())
-    # J0 at the nominal pose, Jc at a corner (row-major 3x3).
-    jac = (np.empty(9), np.empty(9))
-    # q0, q, sin q, cos q, dq, sin q0, cos q0.
-    joints = (
-        np.empty(3),
-        np.empty(3),
-        np.empty(3),
-        np.empty(3),
-        np.empty(3),
-        np.empty(3),
-        np.empty(3),
+    scratch = AnalysisScratch(
+        (np.empty(3), np.empty(9), np.empty(3), continuation_work()),
+        np.empty(9),
+        np.empty(9),
+        Joints(
+            np.empty(3),
+            np.empty(3),
+            np.empty(3),
+            np.empty(3),
+            np.empty(3),
+            np.empty(3),
+            np.empty(3),
+        ),
+        CornerStore(
+            np.empty((8, 3)),
+            np.empty((8, 9)),
+            np.empty((8, 3)),
+            np.empty((8, 3)),
+            np.empty((8, 6)),
+        ),
+        np.empty((9, 9)),
+        (np.empty(9), np.empty(9)),
+        (np.empty(3), np.empty(9), np.empty(3), np.empty(3), np.empty(3), np.empty(3)),
     )
-    # Per corner: pose, A, B, unit point, the first two rows of its J.
-    corners = (
-        np.empty((8, 3)),
-        np.empty((8, 9)),
-        np.empty((8, 3)),
-        np.empty((8, 3)),
-        np.empty((8, 6)),
-    )
-    corner_unit = corners[3]
+    corner_unit = scratch.corners.unit
     for c in range(8):
         for k in range(3):
             corner_unit[c, k] = 1.0 if (c >> (2 - k)) & 1 else -1.0
-    # Unit wrench directions and lever arms at the nominal pose and the corners.
-    wrench = np.empty((9, 9))
-    values = (np.empty(9), np.empty(9))
-    # Along an edge: previous pose, A, B, dq, and the last two first-order steps.
-    edge = (np.empty(3), np.empty(9), np.empty(3), np.empty(3), np.empty(3), np.empty(3))
     trig_q = False  # only RPR (actuated revolute) and RRR legs use sin q, cos q
     for i in range(3):
         if kinds[i] == RPR0 or kinds[i] == RRR:
             trig_q = True
     for n in range(poses.shape[0]):
         analyse_one(
-            prm,
+            params,
             kinds,
             poses[n, 0],
             poses[n, 1],
@@ -184,43 +175,55 @@ def analyse_poses(prm, kinds, poses, method, interior, n_inner, fout, iout, stat
             method,
             interior,
             n_inner,
-            fout[n],
-            iout[n],
-            (fab, jac, joints, corners, wrench, values, edge),
+            float_out[n],
+            int_out[n],
+            scratch,
             trig_q,
             stats,
         )
 
 
 @jit_plain
-def analyse_one(prm, kinds, x0, y0, p0, method, interior, n_inner, fo, io, scratch, trig_q, stats):
-    """One pose: the stages in order; fo, io are its output rows. Without reference counting
-    (:data:`._kernel_legs.jit_plain`): everything it uses is in ``scratch``."""
-    fab, jac, joints, corners, wrench, values, edge = scratch
-    if not input_stage(x0, y0, p0, fo, io):
+def analyse_one(
+    params, kinds, x0, y0, p0, method, interior, n_inner, float_row, int_row, scratch, trig_q, stats
+):
+    """One pose: the stages in order; float_row, int_row are its output rows. Without
+    reference counting (:data:`._kernel_legs.jit_plain`): everything it uses is in
+    ``scratch`` (:class:`AnalysisScratch`)."""
+    system_scratch, joints, corners, wrench = (
+        scratch.system,
+        scratch.joints,
+        scratch.corners,
+        scratch.wrench,
+    )
+    if not input_stage(x0, y0, p0, float_row, int_row):
         return
     cos_p = math.cos(p0)
     sin_p = math.sin(p0)
-    if not nominal_stage(prm, kinds, x0, y0, sin_p, cos_p, joints[0], fo, io):
+    if not nominal_stage(params, kinds, x0, y0, sin_p, cos_p, joints.q0, float_row, int_row):
         return
     nominal = (x0, y0, p0, sin_p, cos_p)
     min_type2, min_type1, type2_flip, type1_flip, all_corners_ok = corner_stage(
-        prm, kinds, nominal, trig_q, fab, jac[0], joints, corners, wrench, stats
+        params,
+        kinds,
+        nominal,
+        trig_q,
+        system_scratch,
+        scratch.nominal_jacobian,
+        joints,
+        corners,
+        wrench,
+        stats,
     )
-    fo[F_MINT2] = min_type2
-    if not check_stage(prm, min_type2, min_type1, type2_flip, type1_flip, all_corners_ok, fo, io):
+    float_row[F_MINT2] = min_type2
+    if not check_stage(
+        params, min_type2, min_type1, type2_flip, type1_flip, all_corners_ok, float_row, int_row
+    ):
         return
-    best_pos, best_ori = corner_maxima(prm, x0, y0, p0, corners, fo)
-    if method == M_CORNERS:
-        # The section III conditions only choose between corners and edges: not evaluated
-        # (parallel/meet stay 0, the direction variations NaN, as in the numpy backend).
-        io[I_POSMETHOD] = U_CORNERS
-        io[I_ORIMETHOD] = U_CORNERS
-        fo[F_MAXPOS] = best_pos
-        fo[F_MAXORI] = best_ori
-        return
-    any_parallel, any_meet = wrench_stage(wrench, values[0], values[1], io)
-    any_direction = direction_stage(prm, corners, jac[1], fo)
+    best_pos, best_ori = corner_maxima(params, x0, y0, p0, corners, float_row)
+    values_i, values_j = scratch.pair_values
+    any_parallel, any_meet = wrench_stage(wrench, values_i, values_j, int_row)
+    any_direction = direction_stage(params, corners, scratch.corner_jacobian, float_row)
 
     if method == M_EDGES:
         edges_position = True
@@ -231,12 +234,12 @@ def analyse_one(prm, kinds, x0, y0, p0, method, interior, n_inner, fo, io, scrat
     else:
         edges_position = False
         edges_orientation = False
-    io[I_POSMETHOD] = U_EDGES if edges_position else U_CORNERS
-    io[I_ORIMETHOD] = U_EDGES if edges_orientation else U_CORNERS
+    int_row[I_POSMETHOD] = U_EDGES if edges_position else U_CORNERS
+    int_row[I_ORIMETHOD] = U_EDGES if edges_orientation else U_CORNERS
 
     if edges_position or edges_orientation:
         best_pos, best_ori, failed = edge_stage(
-            prm,
+            params,
             kinds,
             nominal,
             trig_q,
@@ -244,85 +247,87 @@ def analyse_one(prm, kinds, x0, y0, p0, method, interior, n_inner, fo, io, scrat
             n_inner,
             (edges_position, edges_orientation),
             (best_pos, best_ori),
-            fab,
-            jac[0],
+            system_scratch,
+            scratch.nominal_jacobian,
             joints,
             corners,
-            edge,
-            fo,
+            scratch.edge,
+            float_row,
             stats,
         )
         if failed:
-            io[I_STATUS] = S_NO_CONVERGENCE
-            io[I_REASON] = R_EDGE_NO_CONVERGENCE
-            io[I_POSMETHOD] = U_NONE
-            io[I_ORIMETHOD] = U_NONE
+            int_row[I_STATUS] = S_NO_CONVERGENCE
+            int_row[I_REASON] = R_EDGE_NO_CONVERGENCE
+            int_row[I_POSMETHOD] = U_NONE
+            int_row[I_ORIMETHOD] = U_NONE
             for k in range(3):
-                fo[F_POSDQ + k] = math.nan
-                fo[F_ORIDQ + k] = math.nan
+                float_row[F_POSDQ + k] = math.nan
+                float_row[F_ORIDQ + k] = math.nan
             return
 
-    fo[F_MAXPOS] = best_pos
-    fo[F_MAXORI] = best_ori
+    float_row[F_MAXPOS] = best_pos
+    float_row[F_MAXORI] = best_ori
 
 
 @jit_inline
-def input_stage(x0, y0, p0, fo, io):
+def input_stage(x0, y0, p0, float_row, int_row):
     """Resets the output rows (NaN, 0); False (status INVALID set) for a non-finite pose."""
     for k in range(N_FLOAT_OUT):
-        fo[k] = math.nan
+        float_row[k] = math.nan
     for k in range(N_INT_OUT):
-        io[k] = 0
+        int_row[k] = 0
     if not finite3(x0, y0, p0):
-        io[I_STATUS] = S_INVALID
-        io[I_REASON] = R_INVALID
+        int_row[I_STATUS] = S_INVALID
+        int_row[I_REASON] = R_INVALID
         return False
     return True
 
 
 @jit_inline
-def nominal_stage(prm, kinds, x0, y0, sin_p, cos_p, q0, fo, io):
-    """Inverse kinematics into q0 and fo; False (status UNREACHABLE set) when a leg cannot
+def nominal_stage(params, kinds, x0, y0, sin_p, cos_p, q0, float_row, int_row):
+    """Inverse kinematics into q0 and float_row; False (status UNREACHABLE set) when a leg cannot
     reach the pose or its joint box leaves the joint limits."""
     for i in range(3):
-        px = prm[P_PLAT + 2 * i]
-        py = prm[P_PLAT + 2 * i + 1]
+        px = params[P_PLAT + 2 * i]
+        py = params[P_PLAT + 2 * i + 1]
         cx = x0 + (cos_p * px - sin_p * py)
         cy = y0 + (sin_p * px + cos_p * py)
-        q0[i] = inverse_leg(kinds[i], prm, i, cx, cy)
-        fo[F_Q0 + i] = q0[i]
+        q0[i] = inverse_leg(kinds[i], params, i, cx, cy)
+        float_row[F_Q0 + i] = q0[i]
     for i in range(3):
         if math.isnan(q0[i]):
-            io[I_STATUS] = S_UNREACHABLE
-            io[I_REASON] = R_LEG_CANNOT_REACH
-            io[I_REASON_LEG] = i
+            int_row[I_STATUS] = S_UNREACHABLE
+            int_row[I_REASON] = R_LEG_CANNOT_REACH
+            int_row[I_REASON_LEG] = i
             return False
-        eps = prm[P_EPS + i]
-        if not (q0[i] - eps >= prm[P_LOW + i] and q0[i] + eps <= prm[P_HIGH + i]):
-            io[I_STATUS] = S_UNREACHABLE
-            io[I_REASON] = R_JOINT_LIMITS
-            io[I_REASON_LEG] = i
+        eps = params[P_EPS + i]
+        if not (q0[i] - eps >= params[P_LOW + i] and q0[i] + eps <= params[P_HIGH + i]):
+            int_row[I_STATUS] = S_UNREACHABLE
+            int_row[I_REASON] = R_JOINT_LIMITS
+            int_row[I_REASON_LEG] = i
             return False
     return True
 
 
 @jit_inline
-def corner_stage(prm, kinds, nominal, trig_q, fab, J0, joints, corners, wrench, stats):
+def corner_stage(
+    params, kinds, nominal, trig_q, system_scratch, J0, joints, corners, wrench, stats
+):
     """Nominal J0 and measures, then Newton at the 8 corners (poses, A, B into ``corners``,
     wrenches into ``wrench``). Returns (min Type 2 measure, min Type 1 measure, Type 2 sign
     flip, Type 1 sign flip, all corners converged)."""
     x0, y0, p0, sin_p, cos_p = nominal
-    F, A, B, work = fab
+    F, A, B, work = system_scratch
     q0, q, sq, cq, dq, sq0, cq0 = joints
     corner_pose, corner_a, corner_b, corner_unit, _ = corners
-    scale = prm[P_SCALE]
+    scale = params[P_SCALE]
     for i in range(3):
         sq0[i] = math.sin(q0[i]) if trig_q else 0.0
         cq0[i] = math.cos(q0[i]) if trig_q else 0.0
-    system(prm, kinds, x0, y0, sin_p, cos_p, q0, sq0, cq0, F, A, B, 0)
+    system(params, kinds, x0, y0, sin_p, cos_p, q0, sq0, cq0, F, A, B, 0)
     forward_jacobian(A, B, J0)
     type2_nominal, type1_nominal_0, type1_nominal_1, type1_nominal_2 = wrench_measures(
-        prm, A, B, wrench, 0
+        params, A, B, wrench, 0
     )
     sign_t2n = sign(type2_nominal)
     sign_t1n_0 = sign(type1_nominal_0)
@@ -338,21 +343,23 @@ def corner_stage(prm, kinds, nominal, trig_q, fab, J0, joints, corners, wrench, 
     all_corners_ok = True
     for c in range(8):
         for k in range(3):
-            dq[k] = corner_unit[c, k] * prm[P_EPS + k]
+            dq[k] = corner_unit[c, k] * params[P_EPS + k]
             q[k] = q0[k] + dq[k]
             if trig_q:
                 sq[k], cq[k] = sincos_near(q[k], q0[k], sq0[k], cq0[k])
         px = x0 + (J0[0] * dq[0] + J0[1] * dq[1] + J0[2] * dq[2])
         py = y0 + (J0[3] * dq[0] + J0[4] * dq[1] + J0[5] * dq[2])
         pp = p0 + (J0[6] * dq[0] + J0[7] * dq[1] + J0[8] * dq[2])
-        x, y, p, ok, steps = newton(prm, kinds, q, sq, cq, px, py, pp, p0, sin_p, cos_p, F, A, B)
+        x, y, p, ok, steps = newton(params, kinds, q, sq, cq, px, py, pp, p0, sin_p, cos_p, F, A, B)
         stats[0] += steps
         stats[1] += 1
         first_order = pose_distance(scale, px, py, pp, x0, y0, p0)
         deviation = pose_distance(scale, x, y, p, px, py, pp)
         ok = ok and deviation <= 0.5 * first_order + 1e-12
         if not ok:  # large joint errors: follow the path from the nominal pose
-            x, y, p, ok, steps = continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work)
+            x, y, p, ok, steps = continuation(
+                params, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work
+            )
             stats[0] += steps
         all_corners_ok = all_corners_ok and ok
         corner_pose[c, 0] = x
@@ -362,7 +369,7 @@ def corner_stage(prm, kinds, nominal, trig_q, fab, J0, joints, corners, wrench, 
             corner_a[c, k] = A[k]
         for k in range(3):
             corner_b[c, k] = B[k]
-        t2, t1_0, t1_1, t1_2 = wrench_measures(prm, A, B, wrench, c + 1)
+        t2, t1_0, t1_1, t1_2 = wrench_measures(params, A, B, wrench, c + 1)
         if not math.isnan(t2):
             any_t2 = True
             min_t2_corners = min(min_t2_corners, abs(t2))
@@ -395,27 +402,29 @@ def corner_stage(prm, kinds, nominal, trig_q, fab, J0, joints, corners, wrench, 
 
 
 @jit_inline
-def check_stage(prm, min_type2, min_type1, type2_flip, type1_flip, all_corners_ok, fo, io):
+def check_stage(
+    params, min_type2, min_type1, type2_flip, type1_flip, all_corners_ok, float_row, int_row
+):
     """False (status SINGULAR or NO_CONVERGENCE set) when the pose cannot be analysed."""
-    if min_type2 < prm[P_T2THR] or type2_flip:
-        io[I_STATUS] = S_SINGULAR
-        io[I_REASON] = R_TYPE2_FLIP if type2_flip else R_TYPE2_MEASURE
-        fo[F_REASON_VALUE] = min_type2
+    if min_type2 < params[P_T2THR] or type2_flip:
+        int_row[I_STATUS] = S_SINGULAR
+        int_row[I_REASON] = R_TYPE2_FLIP if type2_flip else R_TYPE2_MEASURE
+        float_row[F_REASON_VALUE] = min_type2
         return False
-    if min_type1 < prm[P_T1THR] or type1_flip:
-        io[I_STATUS] = S_SINGULAR
-        io[I_REASON] = R_TYPE1_FLIP if type1_flip else R_TYPE1_MEASURE
-        fo[F_REASON_VALUE] = min_type1
+    if min_type1 < params[P_T1THR] or type1_flip:
+        int_row[I_STATUS] = S_SINGULAR
+        int_row[I_REASON] = R_TYPE1_FLIP if type1_flip else R_TYPE1_MEASURE
+        float_row[F_REASON_VALUE] = min_type1
         return False
     if not all_corners_ok:
-        io[I_STATUS] = S_NO_CONVERGENCE
-        io[I_REASON] = R_CORNER_NO_CONVERGENCE
+        int_row[I_STATUS] = S_NO_CONVERGENCE
+        int_row[I_REASON] = R_CORNER_NO_CONVERGENCE
         return False
     return True
 
 
 @jit_inline
-def wrench_stage(wrench, values_i, values_j, io):
+def wrench_stage(wrench, values_i, values_j, int_row):
     """Section III conditions on the wrenches over nominal pose and corners, per leg pair:
     can become parallel, can meet at the platform centre. Returns (any parallel, any meet)."""
     any_parallel = False
@@ -432,16 +441,16 @@ def wrench_stage(wrench, values_i, values_j, io):
             values_i[m] = wrench[m, 3 * i + 2]
             values_j[m] = wrench[m, 3 * j + 2]
         meet = zero_in_range(values_i, 9) and zero_in_range(values_j, 9)
-        io[I_PARALLEL + pair] = 1 if parallel else 0
-        io[I_MEET + pair] = 1 if meet else 0
+        int_row[I_PARALLEL + pair] = 1 if parallel else 0
+        int_row[I_MEET + pair] = 1 if meet else 0
         any_parallel = any_parallel or parallel
         any_meet = any_meet or meet
     return any_parallel, any_meet
 
 
 @jit_inline
-def direction_stage(prm, corners, Jc, fo):
-    """Direction change of dX/dq_k along each box edge on which only q_k moves (into fo);
+def direction_stage(params, corners, Jc, float_row):
+    """Direction change of dX/dq_k along each box edge on which only q_k moves (into float_row);
     True when one exceeds the direction threshold."""
     _, corner_a, corner_b, _, corner_j = corners
     any_direction = False
@@ -455,22 +464,25 @@ def direction_stage(prm, corners, Jc, fo):
         for low in range(8):
             if low & bit:
                 continue
-            s0, s1 = corner_j[low, k], corner_j[low, 3 + k]
-            e0, e1 = corner_j[low + bit, k], corner_j[low + bit, 3 + k]
-            value = abs(math.atan2(s0 * e1 - s1 * e0, s0 * e0 + s1 * e1))
+            # dX/dq_k (x, y) at the edge's two corners: the angle between them.
+            start_x, start_y = corner_j[low, k], corner_j[low, 3 + k]
+            end_x, end_y = corner_j[low + bit, k], corner_j[low + bit, 3 + k]
+            value = abs(
+                math.atan2(start_x * end_y - start_y * end_x, start_x * end_x + start_y * end_y)
+            )
             if math.isnan(value) or math.isnan(variation):
                 variation = math.nan
             else:
                 variation = max(variation, value)
-        fo[F_DIRVAR + k] = variation
-        if variation > prm[P_DIRTHR]:
+        float_row[F_DIRVAR + k] = variation
+        if variation > params[P_DIRTHR]:
             any_direction = True
     return any_direction
 
 
 @jit_inline
-def corner_maxima(prm, x0, y0, p0, corners, fo):
-    """Largest position and orientation errors over the corners (their dq into fo)."""
+def corner_maxima(params, x0, y0, p0, corners, float_row):
+    """Largest position and orientation errors over the corners (their dq into float_row)."""
     corner_pose, _, _, corner_unit, _ = corners
     best_pos = -math.inf
     best_ori = -math.inf
@@ -486,129 +498,6 @@ def corner_maxima(prm, x0, y0, p0, corners, fo):
         if orientation > best_ori:
             best_ori, best_ori_at = orientation, c
     for k in range(3):
-        fo[F_POSDQ + k] = corner_unit[best_pos_at, k] * prm[P_EPS + k]
-        fo[F_ORIDQ + k] = corner_unit[best_ori_at, k] * prm[P_EPS + k]
+        float_row[F_POSDQ + k] = corner_unit[best_pos_at, k] * params[P_EPS + k]
+        float_row[F_ORIDQ + k] = corner_unit[best_ori_at, k] * params[P_EPS + k]
     return best_pos, best_ori
-
-
-@jit_inline
-def edge_stage(
-    prm,
-    kinds,
-    nominal,
-    trig_q,
-    interior,
-    n_inner,
-    wanted,
-    best,
-    fab,
-    J0,
-    joints,
-    corners,
-    edge,
-    fo,
-    stats,
-):
-    """Interior edge points, warm started along each edge. nominal: (x0, y0, p0, sin p0,
-    cos p0); wanted: (edges for position, edges for orientation); best: the maxima so far
-    (position, orientation), updated with their dq into fo. Returns (best position, best
-    orientation, a point failed to converge)."""
-    x0, y0, p0, sin_p, cos_p = nominal
-    edges_position, edges_orientation = wanted
-    best_pos, best_ori = best
-    F, A, B, work = fab
-    q0, q, sq, cq, dq, sq0, cq0 = joints
-    corner_pose, corner_a, corner_b, corner_unit, _ = corners
-    prev_pose, prev_a, prev_b, prev_dq, prev_w, prev_w2 = edge
-    scale = prm[P_SCALE]
-    for edge_index in range(12):
-        axis = edge_index // 4
-        for j in range(n_inner):
-            row = edge_index * n_inner + j
-            if j == 0:
-                start = 0
-                for k in range(3):
-                    if k != axis and interior[row, k] > 0.0:
-                        start += 1 << (2 - k)
-                for k in range(3):
-                    prev_pose[k] = corner_pose[start, k]
-                    prev_b[k] = corner_b[start, k]
-                    prev_dq[k] = corner_unit[start, k] * prm[P_EPS + k]
-                for k in range(9):
-                    prev_a[k] = corner_a[start, k]
-            for k in range(3):
-                dq[k] = interior[row, k] * prm[P_EPS + k]
-                q[k] = q0[k] + dq[k]
-                if trig_q:
-                    sq[k], cq[k] = sincos_near(q[k], q0[k], sq0[k], cq0[k])
-            # Warm start from the previous point of the edge: X_prev - w with
-            # w = -J_prev (dq - dq_prev), the first-order step. The edge points are evenly
-            # spaced, so the steps w of the points before give higher orders as in
-            # Adams-Bashforth: X_prev - (3 w - w_1) / 2, then - (23 w - 16 w_1 + 5 w_2) / 12,
-            # an O(spacing^4) start after which one Newton step reaches 1e-15.
-            w0, w1, w2 = solve3(
-                prev_a,
-                prev_b[0] * (dq[0] - prev_dq[0]),
-                prev_b[1] * (dq[1] - prev_dq[1]),
-                prev_b[2] * (dq[2] - prev_dq[2]),
-            )
-            if j == 0:
-                c0, c1, c2 = w0, w1, w2
-            elif j == 1:
-                c0 = 1.5 * w0 - 0.5 * prev_w[0]
-                c1 = 1.5 * w1 - 0.5 * prev_w[1]
-                c2 = 1.5 * w2 - 0.5 * prev_w[2]
-            else:
-                c0 = AB3_0 * w0 - AB3_1 * prev_w[0] + AB3_2 * prev_w2[0]
-                c1 = AB3_0 * w1 - AB3_1 * prev_w[1] + AB3_2 * prev_w2[1]
-                c2 = AB3_0 * w2 - AB3_1 * prev_w[2] + AB3_2 * prev_w2[2]
-            for k in range(3):
-                prev_w2[k] = prev_w[k]
-            prev_w[0], prev_w[1], prev_w[2] = w0, w1, w2
-            # Same assembly-mode test as at the corners: against the nominal prediction.
-            px = x0 + (J0[0] * dq[0] + J0[1] * dq[1] + J0[2] * dq[2])
-            py = y0 + (J0[3] * dq[0] + J0[4] * dq[1] + J0[5] * dq[2])
-            pp = p0 + (J0[6] * dq[0] + J0[7] * dq[1] + J0[8] * dq[2])
-            first_order = pose_distance(scale, px, py, pp, x0, y0, p0)
-            sx, sy, sp = prev_pose[0] - c0, prev_pose[1] - c1, prev_pose[2] - c2
-            accepted = False
-            for _ in range(2):  # one call site: newton is inlined
-                x, y, p, ok, steps = newton(
-                    prm, kinds, q, sq, cq, sx, sy, sp, p0, sin_p, cos_p, F, A, B
-                )
-                stats[2] += steps
-                stats[3] += 1
-                deviation = pose_distance(scale, x, y, p, px, py, pp)
-                accepted = ok and deviation <= 0.5 * first_order + 1e-12
-                if accepted:
-                    break
-                # The warm start failed: retry from the numpy path's start, X0 + J dq.
-                sx, sy, sp = px, py, pp
-            if not accepted:  # as the numpy path: follow the path from the nominal pose
-                x, y, p, accepted, steps = continuation(
-                    prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work
-                )
-                stats[2] += steps
-            if not accepted:
-                return best_pos, best_ori, True
-            if edges_position:
-                position = math.sqrt((x - x0) ** 2 + (y - y0) ** 2)
-                if position > best_pos:
-                    best_pos = position
-                    for k in range(3):
-                        fo[F_POSDQ + k] = dq[k]
-            if edges_orientation:
-                orientation = orientation_error(p - p0)
-                if orientation > best_ori:
-                    best_ori = orientation
-                    for k in range(3):
-                        fo[F_ORIDQ + k] = dq[k]
-            prev_pose[0] = x
-            prev_pose[1] = y
-            prev_pose[2] = p
-            for k in range(9):
-                prev_a[k] = A[k]
-            for k in range(3):
-                prev_b[k] = B[k]
-                prev_dq[k] = dq[k]
-    return best_pos, best_ori, False

@@ -4,7 +4,7 @@ codes, the Newton stopping rule's constants and the columns of the kernel's outp
 Shared by the kernel modules (:mod:`._kernel_legs`, :mod:`._kernel_analysis`,
 :mod:`._kernel_corners`, where numba reads them as compile-time constants), the backend that
 feeds and decodes them (:mod:`._compiled_backend`) and the kernel compiled ahead of time
-(:mod:`._kernel_ahead`), which must not import numba.
+(:mod:`.kernel_build`), which must not import numba.
 """
 
 from __future__ import annotations
@@ -50,42 +50,55 @@ N_PARAMS = 54
 NEWTON_MAX_ITERATIONS = 30
 
 
+def kind_code(kind: tuple[str, int]) -> int:
+    """The kernel's code of a leg kind ``(type, actuated)``.
+
+    Raises:
+        ValueError: a kind the kernel has no model for (naming it).
+    """
+    try:
+        return KIND_CODES[kind]
+    except (KeyError, TypeError):
+        known = ", ".join(f"{name} (actuated {actuated})" for name, actuated in KIND_CODES)
+        raise ValueError(f"no compiled model for leg kind {kind!r} (known: {known})") from None
+
+
 def pack_design(design) -> tuple[np.ndarray, np.ndarray]:
     """Float parameter vector and leg kind codes of a design, for the kernel."""
-    prm = np.zeros(N_PARAMS)
+    params = np.zeros(N_PARAMS)
     kinds = np.zeros(3, dtype=np.int64)
     for i, leg in enumerate(design.legs):
-        kinds[i] = KIND_CODES[leg.kind]
-        prm[P_BASE + 2 * i : P_BASE + 2 * i + 2] = leg.base
-        prm[P_PLAT + 2 * i : P_PLAT + 2 * i + 2] = leg.platform
+        kinds[i] = kind_code(leg.kind)
+        params[P_BASE + 2 * i : P_BASE + 2 * i + 2] = leg.base
+        params[P_PLAT + 2 * i : P_PLAT + 2 * i + 2] = leg.platform
         if leg.guide is not None:
-            prm[P_GUIDE + 2 * i : P_GUIDE + 2 * i + 2] = leg.guide
-        prm[P_LINK + i] = leg.link_length
-        prm[P_L1 + i] = leg.proximal_length
-        prm[P_L2 + i] = leg.distal_length
-        prm[P_MODE + i] = leg.mode
+            params[P_GUIDE + 2 * i : P_GUIDE + 2 * i + 2] = leg.guide
+        params[P_LINK + i] = leg.link_length
+        params[P_L1 + i] = leg.proximal_length
+        params[P_L2 + i] = leg.distal_length
+        params[P_MODE + i] = leg.mode
         low, high = leg.joint_limits
-        prm[P_LOW + i], prm[P_HIGH + i] = low, high
-        prm[P_CENTRE + i] = 0.5 * (low + high) if np.isfinite(low) and np.isfinite(high) else 0.0
+        params[P_LOW + i], params[P_HIGH + i] = low, high
+        params[P_CENTRE + i] = 0.5 * (low + high) if np.isfinite(low) and np.isfinite(high) else 0.0
         if leg.actuated_is_prismatic:
-            prm[P_T1SCALE + i] = 1.0
+            params[P_T1SCALE + i] = 1.0
         elif leg.kind == ("RRR", 0):
-            prm[P_T1SCALE + i] = leg.proximal_length
+            params[P_T1SCALE + i] = leg.proximal_length
         else:
-            prm[P_T1SCALE + i] = design.base_scale
-    prm[P_EPS : P_EPS + 3] = design.eps
+            params[P_T1SCALE + i] = design.base_scale
+    params[P_EPS : P_EPS + 3] = design.eps
     scale = design.platform_scale
-    prm[P_SCALE] = scale
-    prm[P_RESTOL] = 1e-12 * max(scale, 1.0) ** 2
-    prm[P_T2THR] = design.analysis.type2_threshold
-    prm[P_T1THR] = design.analysis.type1_threshold
-    prm[P_DIRTHR] = design.analysis.direction_threshold
+    params[P_SCALE] = scale
+    params[P_RESTOL] = 1e-12 * max(scale, 1.0) ** 2
+    params[P_T2THR] = design.analysis.type2_threshold
+    params[P_T1THR] = design.analysis.type1_threshold
+    params[P_DIRTHR] = design.analysis.direction_threshold
     # Parameters, not compile-time constants: the cached kernel follows a change of them.
-    prm[P_CONT_FIRST] = CONTINUATION_FIRST_STEP
-    prm[P_CONT_MIN] = CONTINUATION_MIN_STEP
-    prm[P_LEVER] = design.platform_lever
-    prm[P_CURVATURE] = closure_curvature(design)
-    return prm, kinds
+    params[P_CONT_FIRST] = CONTINUATION_FIRST_STEP
+    params[P_CONT_MIN] = CONTINUATION_MIN_STEP
+    params[P_LEVER] = design.platform_lever
+    params[P_CURVATURE] = closure_curvature(design)
+    return params, kinds
 
 
 # ------------------------------------------------------------------ kernel output

@@ -1,4 +1,4 @@
-"""Compiled kernel, part 1: numba switch, packed design parameters, leg stage (numba, optional).
+"""Compiled kernel: the numba switch and the leg stage (numba, optional).
 
 The leg models of :mod:`.legs` and the kinematics of :mod:`.kinematics` for one pose, formula
 for formula: inverse kinematics of a leg, the closure equations F(X, q) with A = dF/dX and
@@ -18,13 +18,10 @@ several Python threads.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-from ._kernel_layout import (  # noqa: F401 - the kernel modules import them from here
-    KIND_CODES,
-    N_PARAMS,
+from ._kernel_layout import (
     NEWTON_MAX_ITERATIONS,
     NEWTON_TOLERANCE,
     P_BASE,
@@ -32,31 +29,27 @@ from ._kernel_layout import (  # noqa: F401 - the kernel modules import them fro
     P_CONT_FIRST,
     P_CONT_MIN,
     P_CURVATURE,
-    P_DIRTHR,
-    P_EPS,
     P_GUIDE,
-    P_HIGH,
     P_L1,
     P_L2,
     P_LEVER,
     P_LINK,
-    P_LOW,
     P_MODE,
     P_PLAT,
     P_RESTOL,
     P_SCALE,
     P_T1SCALE,
-    P_T1THR,
-    P_T2THR,
     PRR,
     RPR0,
     RPR1,
     RRR,
-    pack_design,
 )
+from .kernel_build import drop_stale_cache, numba_disabled
 from .kinematics import newton_next_step_bound
 
-DISABLED_BY_ENV = os.environ.get("PARERR_NO_NUMBA", "").strip() not in ("", "0")
+drop_stale_cache()
+
+DISABLED_BY_ENV = numba_disabled()
 
 try:
     if DISABLED_BY_ENV:
@@ -157,36 +150,38 @@ def sincos_series(d, sin0, cos0):
 
 
 @jit_inline
-def inverse_leg(kind, prm, i, cx, cy):
+def inverse_leg(kind, params, i, cx, cy):
     """legs.LegGeometry.inverse for one leg and one attachment point."""
-    dx = cx - prm[P_BASE + 2 * i]
-    dy = cy - prm[P_BASE + 2 * i + 1]
+    dx = cx - params[P_BASE + 2 * i]
+    dy = cy - params[P_BASE + 2 * i + 1]
     if kind == RPR0:
         q = math.atan2(dy, dx)
-        if prm[P_MODE + i] < 0.0:
+        if params[P_MODE + i] < 0.0:
             q = q + math.pi
         # hypot(dx, dy) > 0, without the call: NaN gives NaN either way.
-        return wrap(q, prm[P_CENTRE + i]) if dx != 0.0 or dy != 0.0 else math.nan
+        return wrap(q, params[P_CENTRE + i]) if dx != 0.0 or dy != 0.0 else math.nan
     if kind == RPR1:
         dist = math.hypot(dx, dy)
         return dist if dist > 0.0 else math.nan
     if kind == PRR:
-        ux, uy = prm[P_GUIDE + 2 * i], prm[P_GUIDE + 2 * i + 1]
+        ux, uy = params[P_GUIDE + 2 * i], params[P_GUIDE + 2 * i + 1]
         along = dx * ux + dy * uy
         across = dx * -uy + dy * ux
-        square = prm[P_LINK + i] ** 2 - across**2
+        square = params[P_LINK + i] ** 2 - across**2
         root = math.sqrt(square) if square >= 0.0 else math.nan
-        return along + prm[P_MODE + i] * root
-    l1, l2 = prm[P_L1 + i], prm[P_L2 + i]
-    dist = math.hypot(dx, dy)
-    cos_beta = (l1**2 + dist**2 - l2**2) / (2.0 * l1 * dist)
-    beta = math.acos(cos_beta) if abs(cos_beta) <= 1.0 else math.nan
-    q = math.atan2(dy, dx) + prm[P_MODE + i] * beta
-    return wrap(q, prm[P_CENTRE + i])
+        return along + params[P_MODE + i] * root
+    if kind == RRR:
+        l1, l2 = params[P_L1 + i], params[P_L2 + i]
+        dist = math.hypot(dx, dy)
+        cos_beta = (l1**2 + dist**2 - l2**2) / (2.0 * l1 * dist)
+        beta = math.acos(cos_beta) if abs(cos_beta) <= 1.0 else math.nan
+        q = math.atan2(dy, dx) + params[P_MODE + i] * beta
+        return wrap(q, params[P_CENTRE + i])
+    return math.nan  # unknown kind code (pack_design refuses them): unreachable, never RRR
 
 
 @jit_inline
-def leg_closure(kind, prm, i, dx, dy, qi, sin_q, cos_q):
+def leg_closure(kind, params, i, dx, dy, qi, sin_q, cos_q):
     """Leg i's closure equation (kinematics.py) from the offset (dx, dy) of its platform
     attachment point from its base joint: (F_i, g_i = (dF_i/dx, dF_i/dy), dF_i/dq_i); sin q,
     cos q are used by the legs whose actuated joint is a revolute."""
@@ -195,19 +190,21 @@ def leg_closure(kind, prm, i, dx, dy, qi, sin_q, cos_q):
     if kind == RPR1:
         return 0.5 * (dx**2 + dy**2 - qi**2), dx, dy, -qi
     if kind == PRR:
-        ux, uy = prm[P_GUIDE + 2 * i], prm[P_GUIDE + 2 * i + 1]
+        ux, uy = params[P_GUIDE + 2 * i], params[P_GUIDE + 2 * i + 1]
         rx = dx - qi * ux
         ry = dy - qi * uy
-        return 0.5 * (rx**2 + ry**2 - prm[P_LINK + i] ** 2), rx, ry, -(rx * ux + ry * uy)
-    l1 = prm[P_L1 + i]
-    rx = dx - l1 * cos_q
-    ry = dy - l1 * sin_q
-    fq = -(rx * (l1 * -sin_q) + ry * (l1 * cos_q))
-    return 0.5 * (rx**2 + ry**2 - prm[P_L2 + i] ** 2), rx, ry, fq
+        return 0.5 * (rx**2 + ry**2 - params[P_LINK + i] ** 2), rx, ry, -(rx * ux + ry * uy)
+    if kind == RRR:
+        l1 = params[P_L1 + i]
+        rx = dx - l1 * cos_q
+        ry = dy - l1 * sin_q
+        fq = -(rx * (l1 * -sin_q) + ry * (l1 * cos_q))
+        return 0.5 * (rx**2 + ry**2 - params[P_L2 + i] ** 2), rx, ry, fq
+    return math.nan, math.nan, math.nan, math.nan  # unknown kind code: never RRR
 
 
 @jit_inline
-def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, row):
+def system(params, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, row):
     """F(X, q), A = dF/dX (row-major 9) and diag B = dF/dq at one pose (kinematics.py);
     the pose is (x, y) and the sine and cosine of its angle.
 
@@ -215,14 +212,14 @@ def system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, row):
     A at [9 row, 9 row + 9) (indices, not views: a view costs two atomic reference counts,
     a quarter of the corner kernel's time when it took F[c] etc.)."""
     for i in range(3):
-        px = prm[P_PLAT + 2 * i]
-        py = prm[P_PLAT + 2 * i + 1]
+        px = params[P_PLAT + 2 * i]
+        py = params[P_PLAT + 2 * i + 1]
         lx = cos_p * px - sin_p * py
         ly = sin_p * px + cos_p * py
-        dx = x + lx - prm[P_BASE + 2 * i]
-        dy = y + ly - prm[P_BASE + 2 * i + 1]
+        dx = x + lx - params[P_BASE + 2 * i]
+        dy = y + ly - params[P_BASE + 2 * i + 1]
         j = 3 * row + i
-        f, gx, gy, fq = leg_closure(kinds[i], prm, i, dx, dy, q[j], sq[j], cq[j])
+        f, gx, gy, fq = leg_closure(kinds[i], params, i, dx, dy, q[j], sq[j], cq[j])
         F[j] = f
         a = 9 * row + 3 * i
         A[a] = gx
@@ -246,21 +243,21 @@ next_step_bound = jit_inline(newton_next_step_bound)
 
 
 @jit_inline
-def step_done(prm, A, s0, s1, s2, inverse_norm):
+def step_done(params, A, step_x, step_y, step_p, inverse_norm):
     """kinematics.newton_step_done for one step s computed at A (a tuple of 9, row-major): 0
     (go on), STEP_SMALL (the step is below the tolerance: A is within it of the solution's)
     or STEP_BOUNDED (the bound on the next step is)."""
-    scale = prm[P_SCALE]
-    if max(abs(s0), abs(s1)) + scale * abs(s2) <= NEWTON_TOLERANCE:
+    scale = params[P_SCALE]
+    if max(abs(step_x), abs(step_y)) + scale * abs(step_p) <= NEWTON_TOLERANCE:
         return STEP_SMALL
     wrench_norm = max(abs(A[0]) + abs(A[1]), abs(A[3]) + abs(A[4]), abs(A[6]) + abs(A[7]))
     next_step, contraction = next_step_bound(
-        abs(s0) + abs(s1),
-        abs(s2),
+        abs(step_x) + abs(step_y),
+        abs(step_p),
         wrench_norm,
         inverse_norm,
-        prm[P_LEVER],
-        prm[P_CURVATURE],
+        params[P_LEVER],
+        params[P_CURVATURE],
         scale,
     )
     if contraction <= 0.5 and next_step <= NEWTON_TOLERANCE:
@@ -321,7 +318,7 @@ def forward_jacobian(A, B, J):
 
 
 @jit_inline
-def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
+def newton(params, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
     """Newton from (x, y, p); returns the pose, the convergence flag and the number of steps.
     F, A, B are left at the returned pose. p0 is the nominal angle (sine and cosine given)
     near which p stays."""
@@ -329,20 +326,23 @@ def newton(prm, kinds, q, sq, cq, x, y, p, p0, sin_p0, cos_p0, F, A, B):
     done = False
     while True:  # one system call site: the kernel inlines this function twice
         sin_p, cos_p = sincos_near(p, p0, sin_p0, cos_p0)
-        system(prm, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, 0)
+        system(params, kinds, x, y, sin_p, cos_p, q, sq, cq, F, A, B, 0)
         if done or steps == NEWTON_MAX_ITERATIONS:
             break  # F, A, B are at the returned pose
-        s0, s1, s2 = solve3(A, F[0], F[1], F[2])
-        x -= s0
-        y -= s1
-        p -= s2
+        step_x, step_y, step_p = solve3(A, F[0], F[1], F[2])
+        x -= step_x
+        y -= step_y
+        p -= step_p
         steps += 1
         # Stop when the step or the bound on the next one is below the tolerance; a
         # non-finite pose stays non-finite (not converged, as in the numpy loop).
         values = matrix(A, 0)
-        done = step_done(prm, values, s0, s1, s2, inverse_norm3(values, 1.0 / det3(A))) != 0
+        done = (
+            step_done(params, values, step_x, step_y, step_p, inverse_norm3(values, 1.0 / det3(A)))
+            != 0
+        )
         done = done or not finite3(x, y, p)
-    tol = prm[P_RESTOL]
+    tol = params[P_RESTOL]
     converged = finite3(x, y, p) and abs(F[0]) <= tol and abs(F[1]) <= tol and abs(F[2]) <= tol
     return x, y, p, converged, steps
 
@@ -355,7 +355,7 @@ def continuation_work():
 
 
 @jit
-def continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work):
+def continuation(params, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work):
     """kinematics.direct_kinematics_continuation for one box point, step for step: the
     fallback when Newton from X0 + J dq fails or leaves the nominal assembly mode.
 
@@ -366,9 +366,9 @@ def continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work):
     runs without numba's reference counting, see :data:`jit_plain`)."""
     x0, y0, p0, sin_p0, cos_p0 = nominal
     q, sq, cq, a_prev, b_prev = work
-    scale = prm[P_SCALE]
-    first_step = prm[P_CONT_FIRST]
-    system(prm, kinds, x0, y0, sin_p0, cos_p0, q0, sq0, cq0, F, a_prev, b_prev, 0)
+    scale = params[P_SCALE]
+    first_step = params[P_CONT_FIRST]
+    system(params, kinds, x0, y0, sin_p0, cos_p0, q0, sq0, cq0, F, a_prev, b_prev, 0)
     mode = sign(det3(a_prev))
     x, y, p = x0, y0, p0
     t = 0.0
@@ -383,7 +383,7 @@ def continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work):
             q[i] = q0[i] + (t + h) * dq[i]
             sq[i], cq[i] = sincos_near(q[i], q0[i], sq0[i], cq0[i])
         nx, ny, n_p, ok, count = newton(
-            prm, kinds, q, sq, cq, px, py, pp, p0, sin_p0, cos_p0, F, A, B
+            params, kinds, q, sq, cq, px, py, pp, p0, sin_p0, cos_p0, F, A, B
         )
         steps += count
         deviation = pose_distance(scale, nx, ny, n_p, px, py, pp)
@@ -402,16 +402,16 @@ def continuation(prm, kinds, q0, sq0, cq0, dq, nominal, F, A, B, work):
         h = min(h, 1.0 - t)
         if t >= 1.0:
             return x, y, p, True, steps  # F, A, B: at (x, y, p), the last sub-step's
-        if not good and h < prm[P_CONT_MIN]:
+        if not good and h < params[P_CONT_MIN]:
             return nx, ny, n_p, False, steps
 
 
 @jit_inline
-def wrench_measures(prm, A, B, wrench, m):
+def wrench_measures(params, A, B, wrench, m):
     """Unit wrench directions and lever arms of the three legs at box point m (into
     wrench[m] as dir_x, dir_y, lever per leg), and the singularity measures there:
     (kinematics.type2_measure, kinematics.type1_measure for legs 1, 2, 3)."""
-    inv_scale = 1.0 / prm[P_SCALE]
+    inv_scale = 1.0 / params[P_SCALE]
     n0 = math.sqrt(A[0] ** 2 + A[1] ** 2)
     n1 = math.sqrt(A[3] ** 2 + A[4] ** 2)
     n2 = math.sqrt(A[6] ** 2 + A[7] ** 2)
@@ -425,9 +425,9 @@ def wrench_measures(prm, A, B, wrench, m):
     type2 = a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g)
     return (
         type2,
-        B[0] / n0 / prm[P_T1SCALE],
-        B[1] / n1 / prm[P_T1SCALE + 1],
-        B[2] / n2 / prm[P_T1SCALE + 2],
+        B[0] / n0 / params[P_T1SCALE],
+        B[1] / n1 / params[P_T1SCALE + 1],
+        B[2] / n2 / params[P_T1SCALE + 2],
     )
 
 

@@ -59,6 +59,12 @@ class LegGeometry:
     proximal_length: float = 0.0
     distal_length: float = 0.0
 
+    def __post_init__(self):
+        # Every model below dispatches on the kind: an unknown one must not reach them.
+        if self.kind not in SUPPORTED_LEG_KINDS:
+            supported = ", ".join(f"{t} (actuated {a})" for t, a in SUPPORTED_LEG_KINDS)
+            raise ValueError(f"unknown leg kind {self.kind!r} (supported: {supported})")
+
     @property
     def actuated_is_prismatic(self) -> bool:
         """True when the actuated joint is prismatic (its unit is m, else rad)."""

@@ -29,7 +29,7 @@ installed and not disabled by ``PARERR_NO_NUMBA=1`` and the method is not ``exha
 the work pays for loading it (see :func:`select_backend`), numpy otherwise. The compiled
 backend is imported only when it is chosen, and numba with it (about 0.6 s of imports and type
 registries) only when its JIT kernels are needed: ``corners`` runs the same kernel compiled
-ahead of time when ``make setup`` built it (:mod:`._kernel_ahead`). Each backend module has
+ahead of time when ``make setup`` built it (:mod:`.kernel_build`). Each backend module has
 ``NAME``, ``local_max_errors(design, poses, method, edge_points) -> PoseErrors`` (arguments
 validated) and ``pose_evaluator(design, method, edge_points)``, a function ``(x, y, phi) ->
 PoseErrors`` for one pose.
@@ -39,21 +39,22 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-import os
 import sys
 from types import ModuleType
 
 import numpy as np
 
 from . import _numpy_backend
+from ._kernel_layout import METHOD_CODES
 from .design import MAX_EDGE_POINTS, METHODS, RobotDesign
+from .kernel_build import numba_disabled
 from .results import PoseErrors
 
 #: Backend names accepted by :func:`select_backend` (None: the default choice).
 BACKENDS = ("numpy", "compiled")
 
 #: Methods the compiled kernel runs.
-COMPILED_METHODS = ("corners", "edges", "auto")
+COMPILED_METHODS = tuple(METHOD_CODES)
 
 #: Fewest direct-kinematics solves (poses x box points) for which the default choice loads the
 #: compiled backend when it is not loaded yet: loading numba and the cached kernel costs about
@@ -70,7 +71,7 @@ def compiled_available() -> bool:
     Does not import numba."""
     if _COMPILED_MODULE in sys.modules:
         return sys.modules[_COMPILED_MODULE].AVAILABLE
-    if os.environ.get("PARERR_NO_NUMBA", "").strip() not in ("", "0"):
+    if numba_disabled():
         return False
     return importlib.util.find_spec("numba") is not None
 
