@@ -56,6 +56,7 @@ from ._kernel_lanes import (
     N_TYPE1,
     N_TYPE2,
     PHASE_ROWS,
+    at,
     corner_lane,
     lane_fallback,
     lane_matrix,
@@ -103,7 +104,7 @@ from ._kernel_legs import (
 #: ``joints``: q0, sin q0, cos q0, dq (3,) of the pose whose corner takes the continuation;
 #: ``fallback``: F, A, B and the continuation's work of one scalar solve;
 #: ``lane_joints``: q, sin q, cos q (3,) of a lane the scalar Newton takes;
-#: ``lanes``: (LANE_ROWS, LANES), see :mod:`._kernel_lanes`;
+#: ``lanes``: (LANE_ROWS * LANES,), see :mod:`._kernel_lanes`;
 #: ``nominal``: (N_ROWS, BLOCK_POSES), one column per pose of the block;
 #: ``unit``: (8, 3) the corners' signs of dq / eps (corner c, joint k: bit 2 - k of c).
 CornerScratch = namedtuple(
@@ -156,7 +157,7 @@ def corner_poses(params, kinds, poses, float_out, int_out, stats):
         (np.empty(3), np.empty(3), np.empty(3), np.empty(3)),
         (np.empty(3), np.empty(9), np.empty(3), continuation_work()),
         (np.empty(3), np.empty(3), np.empty(3)),
-        np.zeros((LANE_ROWS, LANES)),  # zeros: no stale denormals in unused lanes
+        np.zeros(LANE_ROWS * LANES),  # zeros: no stale denormals in unused lanes
         np.zeros((N_ROWS, BLOCK_POSES)),
         np.empty((8, 3)),
     )
@@ -183,7 +184,7 @@ def corner_block(params, kinds, poses, float_out, int_out, stats, scratch):
     )
     lanes, nominal = scratch.lanes, scratch.nominal
     # Values the compiler cannot fold (the scratch's sizes): loops over them then vectorize.
-    lane_count = lanes.shape[1]
+    lane_count = lanes.shape[0] // LANE_ROWS
     poses_in_block = nominal.shape[1]
     steps_total = 0
     solves_total = 0
@@ -215,11 +216,11 @@ def corner_block(params, kinds, poses, float_out, int_out, stats, scratch):
         lane_results(params, lanes, 0, lane_count, inverse_scales)
         lane_results(params, lanes, PHASE_ROWS, lane_count, inverse_scales)
         for lane in range(LANES):
-            if lanes[L_VALID, lane] != 0.0:
-                steps_total += int(lanes[L_STEPS, lane])
-                steps_total += int(lanes[PHASE_ROWS + L_STEPS, lane])
+            if lanes[at(L_VALID, lane)] != 0.0:
+                steps_total += int(lanes[at(L_STEPS, lane)])
+                steps_total += int(lanes[at(PHASE_ROWS + L_STEPS, lane)])
         for n in range(count):
-            if lanes[L_VALID, n] != 0.0:
+            if lanes[at(L_VALID, n)] != 0.0:
                 steps_total += corner_tail(
                     params,
                     kinds,
@@ -303,8 +304,8 @@ def corner_tail(params, kinds, float_row, int_row, n, inverse_scales, scratch):
     checks and the maxima over the 8 corners; returns the continuation's Newton steps."""
     q0, sq0, cq0, dq = scratch.joints
     lanes, nominal, unit = scratch.lanes, scratch.nominal, scratch.unit
-    x0, y0, p0 = lanes[L_X0, n], lanes[L_Y0, n], lanes[L_P0, n]
-    sin_p, cos_p = lanes[L_SP0, n], lanes[L_CP0, n]
+    x0, y0, p0 = lanes[at(L_X0, n)], lanes[at(L_Y0, n)], lanes[at(L_P0, n)]
+    sin_p, cos_p = lanes[at(L_SP0, n)], lanes[at(L_CP0, n)]
     type2_nominal = nominal[N_TYPE2, n]
     type1_nominal_0 = nominal[N_TYPE1, n]
     type1_nominal_1 = nominal[N_TYPE1 + 1, n]
@@ -330,14 +331,14 @@ def corner_tail(params, kinds, float_row, int_row, n, inverse_scales, scratch):
     best_ori_at = 0
     for c in range(8):
         phase, lane = corner_lane(c, n)
-        if lanes[phase + L_OK, lane] != 0.0:
-            position = lanes[phase + L_POSITION, lane]
-            dp = lanes[phase + L_P, lane] - p0
-            usable = lanes[phase + L_USABLE, lane] != 0.0
-            t2_squared = lanes[phase + L_TYPE2, lane]
-            t1_squared = lanes[phase + L_TYPE1, lane]
-            flip2 = lanes[phase + L_TYPE2_FLIP, lane] != 0.0
-            flip1 = lanes[phase + L_TYPE1_FLIP, lane] != 0.0
+        if lanes[at(phase + L_OK, lane)] != 0.0:
+            position = lanes[at(phase + L_POSITION, lane)]
+            dp = lanes[at(phase + L_P, lane)] - p0
+            usable = lanes[at(phase + L_USABLE, lane)] != 0.0
+            t2_squared = lanes[at(phase + L_TYPE2, lane)]
+            t1_squared = lanes[at(phase + L_TYPE1, lane)]
+            flip2 = lanes[at(phase + L_TYPE2_FLIP, lane)] != 0.0
+            flip1 = lanes[at(phase + L_TYPE1_FLIP, lane)] != 0.0
             A = lane_matrix(lanes, phase, lane)
             B = lane_vector(lanes, phase + L_B, lane)
         else:  # large joint errors, or no convergence: follow the path from the nominal pose

@@ -8,11 +8,14 @@ the lanes without branches that depend on them, which the compiler vectorizes (4
 AVX2 instruction); lanes that are done keep their values (selects, not branches), so that a
 pose's results do not depend on the other poses of its block.
 
-The lane array ``lanes`` is 2-D, ``lanes[row, lane]``: its rows (``L_*`` below, each LANES
-long) are the values of one kind for every lane. A phase's rows start at ``phase`` (0 or
-PHASE_ROWS): ``lanes[phase + L_X, lane]`` is the x iterate of that lane in that phase; the rows
-from L_X0 on are shared by both phases. The block's per-pose values (``N_*``) are in
-``nominal[row, n]``, one column per pose.
+The lane array ``lanes`` is flat, LANE_ROWS rows of LANES values, read and written through
+:func:`at`: ``lanes[at(row, lane)]``. Its rows (``L_*`` below) are the values of one kind for
+every lane. A phase's rows start at ``phase`` (0 or PHASE_ROWS): ``lanes[at(phase + L_X,
+lane)]`` is the x iterate of that lane in that phase; the rows from L_X0 on are shared by both
+phases. (Flat with a constant row length, not 2-D: the compiler then knows that rows never
+overlap and vectorizes the lane loops; a 2-D ``[row, lane]`` array, whose row stride is a
+run-time value, made the corner kernel 1.5x slower, measured.) The block's per-pose values
+(``N_*``) are in ``nominal[row, n]``, one column per pose.
 """
 
 from __future__ import annotations
@@ -40,6 +43,13 @@ LANES = 4 * BLOCK_POSES
 #: Newton iterations run over the lanes per phase; a lane still moving after them is solved
 #: again by the scalar Newton, as a corner that does not converge.
 LANE_ITERATIONS = 4
+
+
+@jit_inline
+def at(row, lane):
+    """Index of (row, lane) in the flat lane array."""
+    return row * LANES + lane
+
 
 # Rows of the lane array. Per phase, at phase + L_*:
 L_SX, L_SY, L_SP = 0, 1, 2  # first-order prediction X0 + J dq (the scalar Newton's start)
@@ -169,7 +179,7 @@ def corner_lane(c, n):
 @jit_inline
 def any_active(lanes, phase):
     for lane in range(LANES):
-        if lanes[phase + L_ACTIVE, lane] != 0.0:
+        if lanes[at(phase + L_ACTIVE, lane)] != 0.0:
             return True
     return False
 
@@ -180,13 +190,13 @@ def lane_system(params, kinds, lanes, phase, lane_count):
     rows (the others keep theirs). lane_count: LANES, as a value the compiler does not know (a
     loop of a known short count is unrolled, not vectorized)."""
     for lane in range(lane_count):
-        d = lanes[phase + L_P, lane] - lanes[L_P0, lane]
-        sin_p, cos_p = sincos_series(d, lanes[L_SP0, lane], lanes[L_CP0, lane])
-        lanes[L_SIN, lane] = sin_p
-        lanes[L_COS, lane] = cos_p
-        inside = (abs(d) <= SERIES_LIMIT) | (lanes[phase + L_ACTIVE, lane] == 0.0)
-        series = lanes[phase + L_SERIES, lane]
-        lanes[phase + L_SERIES, lane] = series if inside else 0.0
+        d = lanes[at(phase + L_P, lane)] - lanes[at(L_P0, lane)]
+        sin_p, cos_p = sincos_series(d, lanes[at(L_SP0, lane)], lanes[at(L_CP0, lane)])
+        lanes[at(L_SIN, lane)] = sin_p
+        lanes[at(L_COS, lane)] = cos_p
+        inside = (abs(d) <= SERIES_LIMIT) | (lanes[at(phase + L_ACTIVE, lane)] == 0.0)
+        series = lanes[at(phase + L_SERIES, lane)]
+        lanes[at(phase + L_SERIES, lane)] = series if inside else 0.0
     for i in range(3):
         # One loop per leg model, with the kind a compile-time constant in each.
         kind = kinds[i]
@@ -214,29 +224,29 @@ def lane_leg(params, kind, i, lanes, phase, lane_count):
     a_row = phase + L_A + 3 * i  # the leg's row of A: 3 lane rows
     b_row = phase + L_B + i
     for lane in range(lane_count):
-        sin_p = lanes[L_SIN, lane]
-        cos_p = lanes[L_COS, lane]
+        sin_p = lanes[at(L_SIN, lane)]
+        cos_p = lanes[at(L_COS, lane)]
         lx = cos_p * px - sin_p * py
         ly = sin_p * px + cos_p * py
-        dx = lanes[phase + L_X, lane] + lx - bx
-        dy = lanes[phase + L_Y, lane] + ly - by
+        dx = lanes[at(phase + L_X, lane)] + lx - bx
+        dy = lanes[at(phase + L_Y, lane)] + ly - by
         f, gx, gy, fq = leg_closure(
             kind,
             params,
             i,
             dx,
             dy,
-            lanes[phase + L_Q + i, lane],
-            lanes[phase + L_SQ + i, lane],
-            lanes[phase + L_CQ + i, lane],
+            lanes[at(phase + L_Q + i, lane)],
+            lanes[at(phase + L_SQ + i, lane)],
+            lanes[at(phase + L_CQ + i, lane)],
         )
-        keep = lanes[phase + L_ACTIVE, lane] == 0.0
-        lanes[f_row, lane] = lanes[f_row, lane] if keep else f
-        lanes[a_row, lane] = lanes[a_row, lane] if keep else gx
-        lanes[a_row + 1, lane] = lanes[a_row + 1, lane] if keep else gy
+        keep = lanes[at(phase + L_ACTIVE, lane)] == 0.0
+        lanes[at(f_row, lane)] = lanes[at(f_row, lane)] if keep else f
+        lanes[at(a_row, lane)] = lanes[at(a_row, lane)] if keep else gx
+        lanes[at(a_row + 1, lane)] = lanes[at(a_row + 1, lane)] if keep else gy
         moment = lx * gy - ly * gx
-        lanes[a_row + 2, lane] = lanes[a_row + 2, lane] if keep else moment
-        lanes[b_row, lane] = lanes[b_row, lane] if keep else fq
+        lanes[at(a_row + 2, lane)] = lanes[at(a_row + 2, lane)] if keep else moment
+        lanes[at(b_row, lane)] = lanes[at(b_row, lane)] if keep else fq
 
 
 @jit_inline
@@ -244,22 +254,22 @@ def lane_matrix(lanes, phase, lane):
     """A of a lane, as a tuple of 9 (row-major)."""
     a = phase + L_A
     return (
-        lanes[a, lane],
-        lanes[a + 1, lane],
-        lanes[a + 2, lane],
-        lanes[a + 3, lane],
-        lanes[a + 4, lane],
-        lanes[a + 5, lane],
-        lanes[a + 6, lane],
-        lanes[a + 7, lane],
-        lanes[a + 8, lane],
+        lanes[at(a, lane)],
+        lanes[at(a + 1, lane)],
+        lanes[at(a + 2, lane)],
+        lanes[at(a + 3, lane)],
+        lanes[at(a + 4, lane)],
+        lanes[at(a + 5, lane)],
+        lanes[at(a + 6, lane)],
+        lanes[at(a + 7, lane)],
+        lanes[at(a + 8, lane)],
     )
 
 
 @jit_inline
 def lane_vector(lanes, row, lane):
     """The 3 values of a lane at rows row, row + 1, row + 2 (F, B), as a tuple."""
-    return lanes[row, lane], lanes[row + 1, lane], lanes[row + 2, lane]
+    return lanes[at(row, lane)], lanes[at(row + 1, lane)], lanes[at(row + 2, lane)]
 
 
 @jit_inline
@@ -270,23 +280,25 @@ def lane_step(params, lanes, phase, lane_count):
         A = lane_matrix(lanes, phase, lane)
         f0, f1, f2 = lane_vector(lanes, phase + L_F, lane)
         step_x, step_y, step_p, inverse_norm = solve3_norm(A, f0, f1, f2)
-        x = lanes[phase + L_X, lane] - step_x
-        y = lanes[phase + L_Y, lane] - step_y
-        p = lanes[phase + L_P, lane] - step_p
+        x = lanes[at(phase + L_X, lane)] - step_x
+        y = lanes[at(phase + L_Y, lane)] - step_y
+        p = lanes[at(phase + L_P, lane)] - step_p
         how = step_done(params, A, step_x, step_y, step_p, inverse_norm)
         finite = math.isfinite(x) & math.isfinite(y) & math.isfinite(p)
         stops = (how != 0) | (not finite)
-        keep = lanes[phase + L_ACTIVE, lane] == 0.0
+        keep = lanes[at(phase + L_ACTIVE, lane)] == 0.0
         for row, value in ((L_X, x), (L_Y, y), (L_P, p)):
-            lanes[phase + row, lane] = lanes[phase + row, lane] if keep else value
-        steps = lanes[phase + L_STEPS, lane]
-        lanes[phase + L_STEPS, lane] = steps if keep else steps + 1.0
+            lanes[at(phase + row, lane)] = lanes[at(phase + row, lane)] if keep else value
+        steps = lanes[at(phase + L_STEPS, lane)]
+        lanes[at(phase + L_STEPS, lane)] = steps if keep else steps + 1.0
         done = 1.0 if (how != 0) & finite else 0.0
-        converged = lanes[phase + L_CONVERGED, lane]
-        lanes[phase + L_CONVERGED, lane] = converged if keep else done
-        bounded = lanes[phase + L_BOUNDED, lane]
-        lanes[phase + L_BOUNDED, lane] = bounded if keep else (1.0 if how == STEP_BOUNDED else 0.0)
-        lanes[phase + L_ACTIVE, lane] = 0.0 if keep or stops else 1.0
+        converged = lanes[at(phase + L_CONVERGED, lane)]
+        lanes[at(phase + L_CONVERGED, lane)] = converged if keep else done
+        bounded = lanes[at(phase + L_BOUNDED, lane)]
+        lanes[at(phase + L_BOUNDED, lane)] = (
+            bounded if keep else (1.0 if how == STEP_BOUNDED else 0.0)
+        )
+        lanes[at(phase + L_ACTIVE, lane)] = 0.0 if keep or stops else 1.0
 
 
 @jit_inline
@@ -301,19 +313,21 @@ def lane_newton(params, kinds, lanes, phase, lane_count):
         lane_system(params, kinds, lanes, phase, lane_count)
         lane_step(params, lanes, phase, lane_count)
     for lane in range(lane_count):  # evaluate again where the bound stopped Newton
-        again = (lanes[phase + L_CONVERGED, lane] != 0.0) & (lanes[phase + L_BOUNDED, lane] != 0.0)
-        lanes[phase + L_ACTIVE, lane] = 1.0 if again else 0.0
+        again = (lanes[at(phase + L_CONVERGED, lane)] != 0.0) & (
+            lanes[at(phase + L_BOUNDED, lane)] != 0.0
+        )
+        lanes[at(phase + L_ACTIVE, lane)] = 1.0 if again else 0.0
     lane_system(params, kinds, lanes, phase, lane_count)
     tolerance = params[P_RESTOL]
     for lane in range(lane_count):
         f0, f1, f2 = lane_vector(lanes, phase + L_F, lane)
         residual = max(abs(f0), abs(f1), abs(f2))
         ok = (
-            (lanes[phase + L_CONVERGED, lane] != 0.0)
-            & (lanes[phase + L_SERIES, lane] != 0.0)
+            (lanes[at(phase + L_CONVERGED, lane)] != 0.0)
+            & (lanes[at(phase + L_SERIES, lane)] != 0.0)
             & (residual <= tolerance)
         )
-        lanes[phase + L_CONVERGED, lane] = 1.0 if ok else 0.0
+        lanes[at(phase + L_CONVERGED, lane)] = 1.0 if ok else 0.0
 
 
 @jit_inline
@@ -326,38 +340,38 @@ def lane_fallback(params, kinds, lanes, phase, joints, system_scratch):
     F, A, B, _ = system_scratch
     steps = 0
     for lane in range(LANES):
-        if lanes[L_VALID, lane] == 0.0 or lanes[phase + L_CONVERGED, lane] != 0.0:
+        if lanes[at(L_VALID, lane)] == 0.0 or lanes[at(phase + L_CONVERGED, lane)] != 0.0:
             continue
         for k in range(3):
-            q[k] = lanes[phase + L_Q + k, lane]
-            sq[k] = lanes[phase + L_SQ + k, lane]
-            cq[k] = lanes[phase + L_CQ + k, lane]
+            q[k] = lanes[at(phase + L_Q + k, lane)]
+            sq[k] = lanes[at(phase + L_SQ + k, lane)]
+            cq[k] = lanes[at(phase + L_CQ + k, lane)]
         x, y, p, ok, count = newton(
             params,
             kinds,
             q,
             sq,
             cq,
-            lanes[phase + L_SX, lane],
-            lanes[phase + L_SY, lane],
-            lanes[phase + L_SP, lane],
-            lanes[L_P0, lane],
-            lanes[L_SP0, lane],
-            lanes[L_CP0, lane],
+            lanes[at(phase + L_SX, lane)],
+            lanes[at(phase + L_SY, lane)],
+            lanes[at(phase + L_SP, lane)],
+            lanes[at(L_P0, lane)],
+            lanes[at(L_SP0, lane)],
+            lanes[at(L_CP0, lane)],
             F,
             A,
             B,
         )
         steps += count
-        lanes[phase + L_X, lane] = x
-        lanes[phase + L_Y, lane] = y
-        lanes[phase + L_P, lane] = p
-        lanes[phase + L_CONVERGED, lane] = 1.0 if ok else 0.0
+        lanes[at(phase + L_X, lane)] = x
+        lanes[at(phase + L_Y, lane)] = y
+        lanes[at(phase + L_P, lane)] = p
+        lanes[at(phase + L_CONVERGED, lane)] = 1.0 if ok else 0.0
         for k in range(3):
-            lanes[phase + L_F + k, lane] = F[k]
-            lanes[phase + L_B + k, lane] = B[k]
+            lanes[at(phase + L_F + k, lane)] = F[k]
+            lanes[at(phase + L_B + k, lane)] = B[k]
         for k in range(9):
-            lanes[phase + L_A + k, lane] = A[k]
+            lanes[at(phase + L_A + k, lane)] = A[k]
     return steps
 
 
@@ -368,17 +382,17 @@ def opposite_starts(lanes, lane_count):
     (3-RPR: 1.53 Newton steps per corner solve from the first-order start alone); else from
     its first-order prediction."""
     for lane in range(lane_count):
-        converged = lanes[L_CONVERGED, lane] != 0.0
+        converged = lanes[at(L_CONVERGED, lane)] != 0.0
         for axis, nominal_row in ((0, L_X0), (1, L_Y0), (2, L_P0)):
-            solved = lanes[L_X + axis, lane]
-            predicted = lanes[L_SX + axis, lane]
-            reflected = solved - 2.0 * (predicted - lanes[nominal_row, lane])
-            own = lanes[PHASE_ROWS + L_SX + axis, lane]
-            lanes[PHASE_ROWS + L_X + axis, lane] = reflected if converged else own
-        lanes[PHASE_ROWS + L_ACTIVE, lane] = lanes[L_VALID, lane]
+            solved = lanes[at(L_X + axis, lane)]
+            predicted = lanes[at(L_SX + axis, lane)]
+            reflected = solved - 2.0 * (predicted - lanes[at(nominal_row, lane)])
+            own = lanes[at(PHASE_ROWS + L_SX + axis, lane)]
+            lanes[at(PHASE_ROWS + L_X + axis, lane)] = reflected if converged else own
+        lanes[at(PHASE_ROWS + L_ACTIVE, lane)] = lanes[at(L_VALID, lane)]
         for row in (L_BOUNDED, L_CONVERGED, L_STEPS):
-            lanes[PHASE_ROWS + row, lane] = 0.0
-        lanes[PHASE_ROWS + L_SERIES, lane] = 1.0
+            lanes[at(PHASE_ROWS + row, lane)] = 0.0
+        lanes[at(PHASE_ROWS + L_SERIES, lane)] = 1.0
 
 
 @jit_inline
@@ -390,25 +404,25 @@ def lane_results(params, lanes, phase, lane_count, inverse_scales):
     scale = params[P_SCALE]
     _, inv_t1_0, inv_t1_1, inv_t1_2 = inverse_scales
     for lane in range(lane_count):
-        x = lanes[phase + L_X, lane]
-        y = lanes[phase + L_Y, lane]
-        p = lanes[phase + L_P, lane]
-        x0, y0, p0 = lanes[L_X0, lane], lanes[L_Y0, lane], lanes[L_P0, lane]
+        x = lanes[at(phase + L_X, lane)]
+        y = lanes[at(phase + L_Y, lane)]
+        p = lanes[at(phase + L_P, lane)]
+        x0, y0, p0 = lanes[at(L_X0, lane)], lanes[at(L_Y0, lane)], lanes[at(L_P0, lane)]
         near = near_prediction(
             scale,
             x,
             y,
             p,
-            lanes[phase + L_SX, lane],
-            lanes[phase + L_SY, lane],
-            lanes[phase + L_SP, lane],
+            lanes[at(phase + L_SX, lane)],
+            lanes[at(phase + L_SY, lane)],
+            lanes[at(phase + L_SP, lane)],
             x0,
             y0,
             p0,
         )
-        ok = near & (lanes[phase + L_CONVERGED, lane] != 0.0)
-        lanes[phase + L_OK, lane] = 1.0 if ok else 0.0
-        lanes[phase + L_POSITION, lane] = (x - x0) * (x - x0) + (y - y0) * (y - y0)
+        ok = near & (lanes[at(phase + L_CONVERGED, lane)] != 0.0)
+        lanes[at(phase + L_OK, lane)] = 1.0 if ok else 0.0
+        lanes[at(phase + L_POSITION, lane)] = (x - x0) * (x - x0) + (y - y0) * (y - y0)
         usable, det, type2_squared, scaled_type1, type1_squared = squared_measures(
             lane_matrix(lanes, phase, lane),
             lane_vector(lanes, phase + L_B, lane),
@@ -417,19 +431,19 @@ def lane_results(params, lanes, phase, lane_count, inverse_scales):
             inv_t1_2,
         )
         signs = (
-            lanes[L_SIGNS, lane],
-            lanes[L_SIGNS + 1, lane],
-            lanes[L_SIGNS + 2, lane],
-            lanes[L_SIGNS + 3, lane],
+            lanes[at(L_SIGNS, lane)],
+            lanes[at(L_SIGNS + 1, lane)],
+            lanes[at(L_SIGNS + 2, lane)],
+            lanes[at(L_SIGNS + 3, lane)],
         )
         type2, type1, flip2, flip1 = squared_summary(
             det, type2_squared, scaled_type1, type1_squared, signs
         )
-        lanes[phase + L_USABLE, lane] = 1.0 if usable else 0.0
-        lanes[phase + L_TYPE2, lane] = type2
-        lanes[phase + L_TYPE1, lane] = type1
-        lanes[phase + L_TYPE2_FLIP, lane] = 1.0 if flip2 else 0.0
-        lanes[phase + L_TYPE1_FLIP, lane] = 1.0 if flip1 else 0.0
+        lanes[at(phase + L_USABLE, lane)] = 1.0 if usable else 0.0
+        lanes[at(phase + L_TYPE2, lane)] = type2
+        lanes[at(phase + L_TYPE1, lane)] = type1
+        lanes[at(phase + L_TYPE2_FLIP, lane)] = 1.0 if flip2 else 0.0
+        lanes[at(phase + L_TYPE1_FLIP, lane)] = 1.0 if flip1 else 0.0
 
 
 @jit_inline
@@ -455,9 +469,9 @@ def lane_starts(params, lanes, nominal, unit, poses_in_block):
             for n in range(poses_in_block):
                 lane = first + n
                 for k, d in ((0, d0), (1, d1), (2, d2)):
-                    lanes[phase + L_Q + k, lane] = nominal[N_Q0 + k, n] + d
-                    lanes[phase + L_SQ + k, lane] = nominal[trig_rows[k], n]
-                    lanes[phase + L_CQ + k, lane] = nominal[trig_rows[k] + 1, n]
+                    lanes[at(phase + L_Q + k, lane)] = nominal[N_Q0 + k, n] + d
+                    lanes[at(phase + L_SQ + k, lane)] = nominal[trig_rows[k], n]
+                    lanes[at(phase + L_CQ + k, lane)] = nominal[trig_rows[k] + 1, n]
                 for axis, origin in ((0, L_X0), (1, L_Y0), (2, L_P0)):
                     jacobian_row = N_J0 + 3 * axis
                     predicted = nominal[N_SHARED + origin - L_X0, n] + (
@@ -465,16 +479,16 @@ def lane_starts(params, lanes, nominal, unit, poses_in_block):
                         + nominal[jacobian_row + 1, n] * d1
                         + nominal[jacobian_row + 2, n] * d2
                     )
-                    lanes[phase + L_SX + axis, lane] = predicted
+                    lanes[at(phase + L_SX + axis, lane)] = predicted
             if phase == 0:
                 for n in range(poses_in_block):
                     lane = first + n
                     for row in range(N_SHARED_ROWS):
-                        lanes[L_X0 + row, lane] = nominal[N_SHARED + row, n]
+                        lanes[at(L_X0 + row, lane)] = nominal[N_SHARED + row, n]
                     for axis in range(3):
-                        lanes[L_X + axis, lane] = lanes[L_SX + axis, lane]
-                    lanes[L_ACTIVE, lane] = lanes[L_VALID, lane]
-                    lanes[L_SERIES, lane] = 1.0
-                    lanes[L_BOUNDED, lane] = 0.0
-                    lanes[L_CONVERGED, lane] = 0.0
-                    lanes[L_STEPS, lane] = 0.0
+                        lanes[at(L_X + axis, lane)] = lanes[at(L_SX + axis, lane)]
+                    lanes[at(L_ACTIVE, lane)] = lanes[at(L_VALID, lane)]
+                    lanes[at(L_SERIES, lane)] = 1.0
+                    lanes[at(L_BOUNDED, lane)] = 0.0
+                    lanes[at(L_CONVERGED, lane)] = 0.0
+                    lanes[at(L_STEPS, lane)] = 0.0
