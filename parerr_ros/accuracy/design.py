@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,8 +55,9 @@ from ._design_parser import (
     parse_legs,
     parse_orientations,
     parse_workspace,
+    unit_warnings,
 )
-from .field_check import FieldCheck, FieldProblemsError
+from .field_check import FieldCheck, FieldProblemsError, key_text, leg_note, short_repr
 from .legs import LegGeometry
 from .workspace import Workspace
 
@@ -67,6 +69,17 @@ MAX_EDGE_POINTS = 201
 
 #: Largest design file :func:`load_design` reads [bytes]; larger files are refused unread.
 MAX_DESIGN_FILE_BYTES = 1_000_000
+
+
+class DesignWarning(UserWarning):
+    """A design value that is valid but implausible in SI units (an orientation over 2π, a
+    length over 10 m), issued with :func:`warnings.warn` by :func:`design_from_mapping`:
+    ``path`` is the field path, ``reason`` says why, ``source`` names the design."""
+
+    def __init__(self, path: str, reason: str, source: str = "design"):
+        self.path, self.reason, self.source = path, reason, source
+        self.where = leg_note(path)  # the field as a caller names it (a study: base: ...)
+        super().__init__(f"{source}: {leg_note(path)}: {reason}")
 
 
 class DesignError(FieldProblemsError):
@@ -145,6 +158,10 @@ class RobotDesign:
 def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
     """Validate a parsed design mapping and build a :class:`RobotDesign`.
 
+    Values that are valid but implausible in SI units (orientations beyond
+    ``PLAUSIBLE_ANGLE`` = 2π rad, lengths beyond ``PLAUSIBLE_LENGTH`` = 10 m) are issued as
+    :class:`DesignWarning` (``warnings.warn``), one per field; the design is still built.
+
     Raises:
         DesignError: listing every problem found (field path and reason).
     """
@@ -155,11 +172,11 @@ def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
     known = {"name", "description", "eps", "legs", "workspace", "orientations", "analysis"}
     for key in data:
         if key not in known:
-            check.fail(str(key), f"unknown field (expected one of {', '.join(sorted(known))})")
+            check.fail(key_text(key), f"unknown field (expected one of {', '.join(sorted(known))})")
 
     name = data.get("name")
     if not isinstance(name, str) or not name.strip():
-        check.fail("name", f"must be a non-empty string (got {name!r})")
+        check.fail("name", f"must be a non-empty string (got {short_repr(name)})")
         name = "unnamed"
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -176,6 +193,8 @@ def design_from_mapping(data: Any, source: str = "design") -> RobotDesign:
 
     if check.problems:
         raise DesignError(check.problems, source)
+    for path, reason in unit_warnings(data):
+        warnings.warn(DesignWarning(path, reason, source), stacklevel=2)
     return RobotDesign(
         name=name,
         legs=tuple(legs),
@@ -225,35 +244,30 @@ def design_source(name_or_path: str | Path, folder: Path | None = None) -> Path:
 def unknown_design_text(name_or_path: str | Path) -> str:
     """Why ``name_or_path`` names no design (for an error naming the built-in ones)."""
     names = ", ".join(sorted(builtin_robots())) or "none found"
-    return f"{str(name_or_path)!r} is neither a built-in design ({names}) nor a file"
+    return f"{short_repr(str(name_or_path))} is neither a built-in design ({names}) nor a file"
 
 
 def load_design(name_or_path: str | Path) -> RobotDesign:
     """Load a built-in design by name (e.g. ``paper-3prr``) or a YAML file by path.
 
+    The file is read within the bounds of :func:`.yaml_bounds.load_bounded_yaml`: a regular
+    file (no FIFO or device) of at most :data:`MAX_DESIGN_FILE_BYTES` bytes, at most
+    :data:`.yaml_bounds.MAX_YAML_DEPTH` nested collections, :data:`.yaml_bounds.MAX_YAML_ALIASES`
+    aliases and :data:`.yaml_bounds.MAX_YAML_NODES` nodes with aliases expanded. Values quoted
+    in messages are shortened (:func:`.field_check.short_repr`).
+
     Raises:
-        DesignError: unknown name, unreadable file, a file larger than
-            :data:`MAX_DESIGN_FILE_BYTES` (refused before it is read), bad YAML or invalid
-            content.
+        DesignError: unknown name, unreadable or refused file, bad YAML or invalid content;
+            a refused file is one problem, at field ``<file>``, so its message is one line.
     """
-    import yaml  # Only this loader needs YAML; the numerics stay numpy-only.
+    from .yaml_bounds import YamlBoundsError, load_bounded_yaml
 
     text = str(name_or_path)
     path = design_source(text)
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         raise DesignError([("robot", unknown_design_text(text))], text)
-    too_large = DesignError(
-        [("<file>", f"larger than {MAX_DESIGN_FILE_BYTES} bytes, the bound on a design file")],
-        str(path),
-    )
     try:
-        if path.stat().st_size > MAX_DESIGN_FILE_BYTES:
-            raise too_large
-        with path.open("rb") as stream:  # bounded read: the file may grow meanwhile
-            raw = stream.read(MAX_DESIGN_FILE_BYTES + 1)
-        if len(raw) > MAX_DESIGN_FILE_BYTES:
-            raise too_large
-        data = yaml.safe_load(raw.decode("utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
-        raise DesignError([("<file>", f"cannot read YAML: {error}")], str(path)) from error
+        data = load_bounded_yaml(path, max_bytes=MAX_DESIGN_FILE_BYTES)
+    except YamlBoundsError as error:
+        raise DesignError([("<file>", error.reason)], str(path)) from None
     return design_from_mapping(data, source=str(path))

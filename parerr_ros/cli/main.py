@@ -11,18 +11,19 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import sys
 from collections.abc import Callable
 
 from ..accuracy import DesignError
-from . import demo, log_commands, node_commands, offline, study_command
+from . import demo, log_commands, node_commands, offline, path_command, study_command
 
 Command = Callable[[argparse.Namespace, argparse.ArgumentParser], int]
 
 #: Modules whose ``add_commands`` builds the sub-parsers, in ``--help`` order. They import
 #: only what building their parsers needs; numerical, plotting, ROS, MCAP and Dask modules are
 #: imported inside the commands.
-COMMAND_MODULES = (offline, study_command, node_commands, log_commands, demo)
+COMMAND_MODULES = (offline, path_command, study_command, node_commands, log_commands, demo)
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Command]]:
@@ -56,9 +57,22 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+#: Exit status when the reader of stdout went away (``parerr ... | head``): 128 + SIGPIPE,
+#: what a shell reports for a command that SIGPIPE ended.
+EXIT_BROKEN_PIPE = 141
+
+
 def run() -> None:
     """The console script: :func:`main`, then exit with its code."""
-    code = main()
+    try:
+        code = main()
+        sys.stdout.flush()  # inside the try: a closed pipe shows here at the latest
+    except BrokenPipeError:
+        # The reader stopped reading (head, less quit): not an error of ours. Point stdout at
+        # /dev/null so the interpreter's own flush at exit cannot raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        code = EXIT_BROKEN_PIPE
     # The interpreter's last garbage collection at exit walks every object still alive
     # (numba's type registries alone: 0.2-0.5 s after a map, measured); the command's outputs
     # are written and closed by now, so leave them out of it.

@@ -113,9 +113,3 @@ def encode_pose_error(header: bytes, result, computation_time: float) -> bytes:
         )
     )
     return bytes(buffer)
-
-
-def stamp_of_header(header: bytes) -> tuple[int, int]:
-    """``(sec, nanosec)`` of a serialized header."""
-    sec, nanosec = struct.unpack_from("<iI", header, 0)
-    return sec, nanosec

@@ -11,7 +11,7 @@ from typing import Any
 
 from ..accuracy.design import METHODS  # noqa: F401 - spec.py's, from the one list
 from ..accuracy.field_check import FieldCheck as CoreFieldCheck
-from ..accuracy.field_check import FieldProblemsError
+from ..accuracy.field_check import FieldProblemsError, key_text, short_repr
 from .scoring import count_names, metric_names
 
 STRATEGIES = ("grid", "sobol", "lhs", "optimize")
@@ -109,6 +109,9 @@ class StudySpec:
     constraints: Constraints
     search: Search
     batch_size: int
+    #: Implausible values (field path: reason), e.g. orientations over 2π; see
+    #: :func:`.spec.study_from_mapping`.
+    warnings: tuple[str, ...] = ()
 
     @property
     def labels(self) -> list[str]:
@@ -136,12 +139,12 @@ class FieldCheck(CoreFieldCheck):
 
     def integer(self, value: Any, path: str, minimum: int) -> int | None:
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            self.fail(path, f"must be an integer >= {minimum} (got {value!r})")
+            self.fail(path, f"must be an integer >= {minimum} (got {short_repr(value)})")
             return None
         return value
 
     def keys(self, data: Mapping, path: str, allowed: set[str]) -> None:
         for key in data:
             if key not in allowed:
-                where = f"{path}.{key}" if path else str(key)
+                where = f"{path}.{key_text(key)}" if path else key_text(key)
                 self.fail(where, f"unknown field (expected one of {', '.join(sorted(allowed))})")
