@@ -229,6 +229,24 @@ def builtin_robots() -> dict[str, Path]:
     return found
 
 
+def design_source(name_or_path: str | Path, folder: Path | None = None) -> Path:
+    """The one design-name lookup: the YAML file of a built-in design name, else the path
+    (a relative one taken in ``folder`` when given). The file may not exist: see
+    :func:`unknown_design_text`."""
+    text = str(name_or_path)
+    builtin = builtin_robots().get(text)
+    if builtin is not None:
+        return builtin
+    path = Path(text)
+    return folder / path if folder is not None and not path.is_absolute() else path
+
+
+def unknown_design_text(name_or_path: str | Path) -> str:
+    """Why ``name_or_path`` names no design (for an error naming the built-in ones)."""
+    names = ", ".join(sorted(builtin_robots())) or "none found"
+    return f"{short_repr(str(name_or_path))} is neither a built-in design ({names}) nor a file"
+
+
 def load_design(name_or_path: str | Path) -> RobotDesign:
     """Load a built-in design by name (e.g. ``paper-3prr``) or a YAML file by path.
 
@@ -245,14 +263,9 @@ def load_design(name_or_path: str | Path) -> RobotDesign:
     from .yaml_bounds import YamlBoundsError, load_bounded_yaml
 
     text = str(name_or_path)
-    builtins = builtin_robots()
-    path = builtins.get(text, Path(text))
+    path = design_source(text)
     if not path.exists() and not path.is_symlink():
-        names = ", ".join(sorted(builtins)) or "none found"
-        raise DesignError(
-            [("robot", f"{short_repr(text)} is neither a built-in design ({names}) nor a file")],
-            text,
-        )
+        raise DesignError([("robot", unknown_design_text(text))], text)
     try:
         data = load_bounded_yaml(path, max_bytes=MAX_DESIGN_FILE_BYTES)
     except YamlBoundsError as error:

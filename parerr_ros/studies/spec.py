@@ -61,9 +61,9 @@ from parerr_ros.accuracy import (
     MAX_DESIGN_FILE_BYTES,
     DesignError,
     DesignWarning,
-    builtin_robots,
     design_from_mapping,
 )
+from parerr_ros.accuracy.design import design_source, unknown_design_text
 from parerr_ros.accuracy.field_check import short_repr
 from parerr_ros.accuracy.yaml_bounds import YamlBoundsError, load_bounded_yaml
 
@@ -186,13 +186,9 @@ def _read_base(value: Any, folder: Path | None, check: FieldCheck) -> tuple[str,
             "base", f"required: a built-in design name or a design file (got {short_repr(value)})"
         )
         return "", {}
-    builtins = builtin_robots()
-    path = builtins.get(value) or Path(value)
-    if not path.is_absolute() and value not in builtins and folder is not None:
-        path = folder / path
+    path = design_source(value, folder)
     if not path.exists():
-        names = ", ".join(sorted(builtins))
-        check.fail("base", f"{short_repr(value)} is neither a built-in design ({names}) nor a file")
+        check.fail("base", unknown_design_text(value))
         return value, {}
     try:
         mapping = load_bounded_yaml(path, max_bytes=MAX_DESIGN_FILE_BYTES)
