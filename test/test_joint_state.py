@@ -477,3 +477,15 @@ def test_bad_joint_names_stop_start_up_with_the_parameter_named(names, text):
             AccuracyNode(context=context, parameter_overrides=overrides)
     finally:
         rclpy.shutdown(context=context)
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("way", ["arrays", "one"])
+def test_absurd_readings_and_starts_give_no_pose_and_no_warning(rpr, way):
+    solver = JointPoseSolver(rpr)  # revolute joints without limits: every finite value passes
+    for q in ([1e300, 0.0, 0.0], [1e17, -1e300, 3.0], [1e-300, 1e8, -3.0]):
+        for start in (None, np.array([1e300, 0.0, 0.0]), np.array([0.0, 0.0, 1e300])):
+            solved, found = solve_with(solver, way, np.array(q), start)
+            assert found in (True, False)
+            if found:  # a pose only if it closes the independent equations
+                assert np.max(np.abs(rpr_residual(solved, np.array(q)))) < 1e-9

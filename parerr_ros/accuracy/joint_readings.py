@@ -187,8 +187,11 @@ class JointPoseSolver:
         """
         q = [float(v) for v in q]
         if start is not None:
-            pose, converged = self._newton_one(q, [float(v) for v in start])
-            if converged and self._accepted_one(pose, q):
+            # Far from a solution the iterates may overflow: then they are not accepted.
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                pose, converged = self._newton_one(q, [float(v) for v in start])
+                accepted = converged and self._accepted_one(pose, q)
+            if accepted:
                 return np.array(pose), True
         poses, found = self.solve(np.array(q))
         return poses, bool(found)
