@@ -11,6 +11,7 @@ parerr:
     joint_state_topic: ""          # sensor_msgs/JointState readings, answered on ~/joint_pose_error; "" = off
     joint_names: [joint1, joint2, joint3]  # the actuated joints' names in those messages, in leg order
     mcap_path: ""                  # MCAP log to write, e.g. out/parerr.mcap; "" = no log
+    mcap_compression: ""           # chunk compression of that log: "" or none (rosbag2's default), zstd
     map_resolution: 0.005          # default grid step of ~/compute_error_map [m]
     qos_depth: 1000                # pose subscription / pose_error queue depth (1 s at 1 kHz)
     position_error_limit: 0.0      # WARN on /diagnostics above this [m]; 0 = off

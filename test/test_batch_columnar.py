@@ -71,7 +71,6 @@ def test_batch_columns_equal_single_pose_results(prr, method):
 
 
 @pytest.mark.process
-@pytest.mark.skip(reason="until the node's batch service is wired to the columnar reply (#21)")
 def test_node_batch_reply_is_columnar_and_matches_single_poses(tmp_path, prr):
     import rclpy
 

@@ -321,9 +321,18 @@ def test_message_definition_is_rosbag2_style():
     request, response = srv.split("\n---\n")
     assert message_definition("parerr_msgs/srv/ComputeErrorMap_Request") == request + "\n"
     assert message_definition("parerr_msgs/srv/ComputeErrorMap_Response") == response
-    pose_errors = message_definition("parerr_msgs/srv/ComputePoseErrors_Response")
-    assert "\nMSG: parerr_msgs/PoseError\n" in pose_errors
-    assert "\nMSG: std_msgs/Header\n" in pose_errors
+    # The columnar batch reply: its own part of the .srv verbatim (constants and comments
+    # included), then its one field type, std_msgs/Header, and Header's builtin_interfaces/Time,
+    # depth first, each after the 80-'=' line and "MSG: " as the field spells it.
+    srv = (share / "parerr_msgs/srv/ComputePoseErrors.srv").read_text()
+    response = srv.split("\n---\n")[1]
+    assert message_definition("parerr_msgs/srv/ComputePoseErrors_Response") == (
+        response
+        + f"{sep}MSG: std_msgs/Header\n"
+        + (share / "std_msgs/msg/Header.msg").read_text()
+        + f"{sep}MSG: builtin_interfaces/Time\n"
+        + (share / "builtin_interfaces/msg/Time.msg").read_text()
+    )
     with pytest.raises(LookupError):
         message_definition("parerr_msgs/msg/NoSuchType")
 

@@ -308,6 +308,7 @@ def test_pose2d_input():
         ({"pose_type": "Odometry"}, "pose_type"),
         ({"map_resolution": -0.1}, "map_resolution"),
         ({"qos_depth": 0}, "qos_depth"),
+        ({"mcap_compression": "gzip"}, "mcap_compression: must be none .or empty. or zstd"),
     ],
 )
 def test_bad_parameters_stop_start_up_with_a_readable_message(parameters, text):
@@ -319,3 +320,87 @@ def test_bad_parameters_stop_start_up_with_a_readable_message(parameters, text):
             AccuracyNode(context=context, parameter_overrides=overrides)
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_zstd_log_describes_itself_and_every_channel_decodes(tmp_path, prr):
+    """mcap_compression zstd: every chunk compressed, every message decoded by rosbags and by
+    mcap-ros2-support; the metadata record carries the design's YAML text, eps and the ROS
+    distribution, so ``parerr replay --verify`` checks the log without --robot; maps from the
+    service and from the action are both logged (request and ErrorMap answer)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from mcap.reader import make_reader
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.action import ActionClient
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys.msg import normalize_msgtype
+
+    from parerr_msgs.action import ComputeErrorMap as MapAction
+    from parerr_ros.accuracy import builtin_robots
+    from parerr_ros.ros.compat import rclpy_major_version
+
+    path = tmp_path / "node.mcap"
+    harness = Harness(robot="paper-3prr", mcap_path=str(path), mcap_compression="zstd")
+    try:
+        for index in range(5):
+            harness.publisher.publish(pose_stamped(0.01 * index, 0.0, 0.0, stamp_ns=index + 1))
+        wait_until(lambda: len(harness.received) == 5)
+        request = ComputeErrorMap.Request(phi=0.0, resolution=0.02, method="corners")
+        served = harness.call(ComputeErrorMap, "/parerr/compute_error_map", request)
+        assert served.success, served.message
+        client = ActionClient(harness.tester, MapAction, "/parerr/error_map")
+        assert client.wait_for_server(timeout_sec=TIMEOUT)
+        sent = client.send_goal_async(MapAction.Goal(phi=0.1, resolution=0.02, method="corners"))
+        wait_until(sent.done)
+        result = sent.result().get_result_async()
+        wait_until(result.done, timeout=120.0)
+        assert result.result().result.success
+        time.sleep(0.5)  # the sender thread logs the answers after sending them
+    finally:
+        harness.close()
+
+    with open(path, "rb") as stream:
+        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert chunks and {chunk.compression for chunk in chunks} == {"zstd"}
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        decoded = [(c.topic, obj) for _, c, _, obj in reader.iter_decoded_messages()]
+    record = metadata["parerr"]
+    assert record["design_yaml"] == Path(builtin_robots()["paper-3prr"]).read_text()
+    assert json.loads(record["eps"]) == [float(value) for value in prr.eps]
+    distro = {3: "humble", 7: "jazzy", 9: "kilted"}[rclpy_major_version()]
+    assert record["ros_distro"] == os.environ.get("ROS_DISTRO", distro)
+    assert (record["method"], record["edge_points"]) == ("auto", "21")
+    assert record["robot"] == "paper-3prr"
+    topics = [topic for topic, _ in decoded]
+    for topic in (
+        "/parerr/compute_error_map/request",
+        "/parerr/compute_error_map/response",
+        "/parerr/error_map/request",
+        "/parerr/error_map/response",
+    ):
+        assert topics.count(topic) == 1, topic
+    answers = {topic: obj for topic, obj in decoded if topic.endswith("/response")}
+    logged = answers["/parerr/compute_error_map/response"]
+    np.testing.assert_array_equal(logged.max_position_error, served.max_position_error)
+    assert math.isnan(logged.certified_position_upper) and logged.certify_status == ""
+    assert answers["/parerr/error_map/response"].phi == pytest.approx(0.1)
+    assert topics.count("/parerr/pose_error") == 5
+    with AnyReader([path]) as bag:
+        count = 0
+        for connection, _, raw in bag.messages():
+            bag.typestore.deserialize_cdr(raw, normalize_msgtype(connection.msgtype))
+            count += 1
+    assert count == len(decoded)
+    parerr = Path(sys.executable).parent / "parerr"
+    verified = subprocess.run(
+        [str(parerr), "replay", "--verify", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert verified.returncode == 0, verified.stdout + verified.stderr

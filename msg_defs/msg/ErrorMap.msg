@@ -29,3 +29,9 @@ float64 min_orientation_error    # over OK cells [rad]
 float64 max_orientation_error_value  # over OK cells [rad]
 float64 mean_orientation_error   # over OK cells [rad]
 float64 computation_time     # wall time [s]
+float64 certified_position_upper     # certified upper bound U of the position error over the workspace at phi [m]; NaN unless certify
+float64 certified_orientation_upper  # certified upper bound U of the orientation error [rad]; NaN unless certify
+float64 certified_position_lower     # largest position error attained at a pose of the region (L <= U) [m]; NaN unless certify
+float64 certified_orientation_lower  # largest orientation error attained (L <= U) [rad]; NaN unless certify
+float64 certified_flagged_fraction   # area fraction of the workspace left out of the bound (flagged cells) [1]; NaN unless certify
+string certify_status        # "gap reached", "gap not reached" or "budget spent" (+ flagged cells); "" unless certify

@@ -162,7 +162,12 @@ def fill_map_response(
 def map_request_message(request: ComputeErrorMap.Request, call_id: int) -> ErrorMapRequest:
     """The logged form of a map request: its fields and its call id."""
     return ErrorMapRequest(
-        call_id=call_id, phi=request.phi, resolution=request.resolution, method=request.method
+        call_id=call_id,
+        phi=request.phi,
+        resolution=request.resolution,
+        method=request.method,
+        certify=request.certify,
+        certify_gap=request.certify_gap,
     )
 
 

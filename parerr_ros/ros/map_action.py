@@ -29,7 +29,14 @@ from rclpy.node import Node
 from parerr_msgs.action import ComputeErrorMap
 
 from . import conversions
-from .worker_jobs import MapCanceledError, MapProgress, map_in_worker, warm_up
+from .worker_jobs import (
+    MapCanceledError,
+    MapProgress,
+    certify_gap_of,
+    fill_certificate,
+    map_in_worker,
+    warm_up,
+)
 from .workers import BrokenProcessPool, ComputeWorker
 
 #: Period of the feedback of every goal [s] (the issue asks for >= 2 Hz).
@@ -49,9 +56,9 @@ class ErrorMapAction:
         check: ``check(goal) -> (method, step, problems)``: the goal's method and step with the
             node's defaults filled in, and why it is refused (empty: accepted); the service's
             own check, so both refuse the same requests with the same words.
-        deliver: ``deliver(goal, result, reply)`` after each map that was computed (reply is
-            the worker's :class:`~.worker_jobs.MapReply`): publishing and logging, which must
-            not hold the executor.
+        deliver: ``deliver(goal, result, reply)`` after each goal that ended, whatever its
+            outcome (``reply``: the worker's :class:`~.worker_jobs.MapReply`, None when no map
+            was computed): publishing and logging, which must not hold the executor.
         callback_group: for the action server and the feedback timer.
     """
 
@@ -147,6 +154,8 @@ class ErrorMapAction:
     async def _execute(self, goal_handle):
         goal = goal_handle.request
         result = ComputeErrorMap.Result()
+        fill_certificate(result, None)
+        reply = None
         try:
             method, step, problems = self._check(goal)
             if problems:
@@ -157,18 +166,23 @@ class ErrorMapAction:
                 result.success, result.message = False, "canceled before it started"
                 goal_handle.canceled()
                 return result
-            return await self._compute(goal_handle, goal, method, step, result)
+            reply = await self._compute(goal_handle, goal, method, step, result)
+            return result
         finally:
+            self._deliver(goal, result, reply)
             if goal_handle is self._running:
                 self._running = None
                 self._start_next()
                 self._publish_queued()
 
     async def _compute(self, goal_handle, goal, method: str, step: float, result):
+        """Fill ``result`` and end the goal; the worker's reply, None when it gave none."""
         from .workers import await_worker
 
+        gap = certify_gap_of(goal)
         self._node.get_logger().info(
             f"computing error map at phi = {goal.phi:.6g} rad, step {step} m, {method}"
+            + (f", certified to a gap of {gap:g}" if gap is not None else "")
         )
         self._jobs += 1
         job = self._jobs
@@ -178,7 +192,7 @@ class ErrorMapAction:
         design, edge_points = self._settings.design, self._settings.edge_points
         try:
             future = self._worker.submit(
-                map_in_worker, design, goal.phi, step, method, edge_points, job
+                map_in_worker, design, goal.phi, step, method, edge_points, job, gap
             )
             reply = await await_worker(self._node.executor, future)
         except (MapCanceledError, BrokenProcessPool) as error:
@@ -186,25 +200,25 @@ class ErrorMapAction:
                 result.success, result.message = False, "canceled"
                 self._node.get_logger().info(f"error map canceled (job {job})")
                 goal_handle.canceled()
-                return result
+                return None
             result.success = False
             result.message = f"map failed: the worker process died ({type(error).__name__})"
             self._node.get_logger().error(result.message)
             goal_handle.abort()
-            return result
+            return None
         except Exception as error:  # noqa: BLE001 - a failed map must not stop the node
             result.success, result.message = False, f"map refused or failed: {error}"
             self._node.get_logger().error(result.message)
             goal_handle.abort()
-            return result
+            return None
         finally:
             with self._lock:
                 self._running_job = 0
         conversions.fill_map_response(result, reply.error_map)
+        reply.fill_certificate(result)
         self._node.get_logger().info(f"error map done: {result.message}")
         goal_handle.succeed()
-        self._deliver(goal, result, reply)
-        return result
+        return reply
 
     # ------------------------------------------------------------------ feedback
 

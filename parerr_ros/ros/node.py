@@ -8,6 +8,8 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
   status for poses that are invalid, unreachable or near a singularity;
 - serves ``~/compute_error_map`` (``parerr_msgs/ComputeErrorMap``) and ``~/compute_pose_errors``
   (``parerr_msgs/ComputePoseErrors``, a batch of poses), both computed in a worker process;
+- serves the action ``~/error_map`` (``parerr_msgs/action/ComputeErrorMap``): maps as goals
+  with feedback and cancel, in a worker process of their own (:mod:`.map_action`);
 - with ``joint_state_topic`` set, subscribes it (``sensor_msgs/JointState``) and publishes
   ``~/joint_pose_error`` (``parerr_msgs/PoseError``): exactly one per message, the pose from the
   direct kinematics of the ``joint_names`` readings (:mod:`.joint_stream`);
@@ -41,6 +43,7 @@ from ..accuracy import SinglePoseEvaluator, builtin_robots
 from .diagnostics import DiagnosticsState
 from .joint_stream import JointStream
 from .log_session import LogSession
+from .map_action import ErrorMapAction
 from .parameters import declare_parameters, read_settings
 from .path_check import PathCheckServer
 from .pose_stream import PoseStream
@@ -74,12 +77,15 @@ class AccuracyNode(Node):
         self.design = settings.design
         # Built (and its compiled kernel loaded) before the first pose arrives.
         self.evaluator = SinglePoseEvaluator(self.design, settings.method, settings.edge_points)
-        self.log_session = LogSession(settings.mcap_path)
+        self.log_session = LogSession(settings.mcap_path, settings.mcap_compression)
         self._diagnostics = DiagnosticsState(settings)
         self.pose_stream = PoseStream(self, settings, self.evaluator, self._diagnostics)
         self.pose_error_publisher = self.pose_stream.publisher
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.map_and_batch = MapAndBatchServices(self, settings, self.log_session)
+        self.map_and_batch = services = MapAndBatchServices(self, settings, self.log_session)
+        self.map_action = ErrorMapAction(
+            self, settings, services.check_map, services.deliver_map, services.callback_group
+        )
         self.path_check = PathCheckServer(
             self,
             self.design,
@@ -131,10 +137,9 @@ class AccuracyNode(Node):
             (stream.publisher.topic_name, PoseError, depth),
         ]
 
-    def _log_metadata(self) -> dict[str, str]:
-        """What ``parerr replay --verify`` needs to recompute the logged poses."""
-        from .. import __version__
-
+    def _log_metadata(self) -> dict:
+        """What ``parerr replay --verify`` needs to recompute the logged poses (the keywords
+        of :meth:`.LogSession.register`)."""
         robot = self.settings.robot
         source = builtin_robots().get(robot) or robot
         return {
@@ -142,9 +147,9 @@ class AccuracyNode(Node):
             "design_name": self.design.name,
             "design_yaml": Path(source).read_text(),
             "method": self.settings.method,
-            "edge_points": str(self.settings.edge_points),
+            "edge_points": self.settings.edge_points,
+            "eps": [float(value) for value in self.design.eps],
             "pose_type": self.settings.pose_type,
-            "parerr_version": __version__,
         }
 
     def _publish_diagnostics(self) -> None:
@@ -171,6 +176,9 @@ class AccuracyNode(Node):
         path_check = getattr(self, "path_check", None)
         if path_check is not None:  # before the worker its goals use
             path_check.close()
+        map_action = getattr(self, "map_action", None)
+        if map_action is not None:
+            map_action.close()
         services = getattr(self, "map_and_batch", None)
         if services is not None:
             services.close()

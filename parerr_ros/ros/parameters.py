@@ -19,6 +19,8 @@ from rclpy.node import Node
 from ..accuracy import MAX_EDGE_POINTS, DesignError, RobotDesign, load_design, resolve_method
 
 POSE_TYPE_NAMES = ("PoseStamped", "Pose2D")
+#: Values of mcap_compression (after "" -> "none"): rosbag2's default and its usual choice.
+MCAP_COMPRESSIONS = ("none", "zstd")
 
 #: Bounds of the numeric parameters: (low, high), both included.
 BOUNDS = {
@@ -43,6 +45,7 @@ PARAMETERS = {
         "the three actuated joints' names in joint_state_topic's messages, in leg order",
     ),
     "mcap_path": ("", "MCAP log file to write (empty: no log); must not exist yet"),
+    "mcap_compression": ("", "chunk compression of the MCAP log: none (also empty) or zstd"),
     "map_resolution": (0.005, "default grid step of compute_error_map [m]"),
     "qos_depth": (1000, "queue depth of the pose subscription and the pose_error publisher"),
     "position_error_limit": (0.0, "WARN on /diagnostics above this position error [m]; 0 = off"),
@@ -72,6 +75,7 @@ class NodeSettings:
     joint_state_topic: str
     joint_names: tuple[str, str, str]
     mcap_path: str
+    mcap_compression: str
     map_resolution: float
     qos_depth: int
     position_error_limit: float
@@ -136,6 +140,12 @@ def read_settings(node: Node) -> NodeSettings:
         raise ConfigError("; ".join(problems))
     if values["pose_type"] not in POSE_TYPE_NAMES:
         problems.append(f"pose_type: must be PoseStamped or Pose2D (got {values['pose_type']!r})")
+    values["mcap_compression"] = values["mcap_compression"] or "none"
+    if values["mcap_compression"] not in MCAP_COMPRESSIONS:
+        problems.append(
+            f"mcap_compression: must be none (or empty) or zstd "
+            f"(got {values['mcap_compression']!r})"
+        )
     if not values["pose_topic"]:
         problems.append("pose_topic: must not be empty")
     values["joint_names"] = names = tuple(values["joint_names"])

@@ -61,11 +61,21 @@ def _log_serialized(log, topic: str, message, time_ns: int | None) -> None:
     log.write_serialized(topic, serialize_message(message), time_ns, time_ns)
 
 
-def send_responses_from(service, sender: ReplySender) -> None:
-    """Make ``service`` (an rclpy ``Service``) send its responses on ``sender``'s thread."""
+def send_responses_from(
+    service, sender: ReplySender, then: Callable[[object], None] | None = None
+) -> None:
+    """Make ``service`` (an rclpy ``Service``) send its responses on ``sender``'s thread;
+    ``then(response)``, if given, runs there right after each response is sent (or failed to
+    be), for what may follow it (a map's topics and log records)."""
     send = service.send_response  # the bound method of rclpy's class
 
+    def send_then(response, header) -> None:
+        try:
+            send(response, header)
+        finally:
+            then(response)
+
     def deferred(response, header) -> None:
-        sender.submit(send, response, header)
+        sender.submit(send if then is None else send_then, response, header)
 
     service.send_response = deferred

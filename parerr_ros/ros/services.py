@@ -6,8 +6,12 @@ latched map topics and the :class:`~.workers.ComputeWorker`, and owns the back-p
 service callback is a coroutine: it checks the request, hands the work to the worker and awaits
 it without holding the executor, so the pose stream goes on being answered meanwhile. What is
 heavy about a reply (the grids, the map images, the batch's columns) is built in the worker
-(:mod:`.worker_jobs`), as flat arrays the executor thread only copies. Map requests and their
-answers are logged (:class:`.LogSession`).
+(:mod:`.worker_jobs`), as flat arrays the executor thread only copies; what is large about
+sending it (the response's conversion and serialization, the map topics, the logged
+``ErrorMap``) runs on a :class:`~.replies.ReplySender` thread, the response first. Map requests
+and their answers are logged (:class:`.LogSession`), the ``~/error_map`` action's too
+(:meth:`MapAndBatchServices.check_map` and :meth:`MapAndBatchServices.deliver_map` are what the
+node gives :class:`~.map_action.ErrorMapAction`, so both refuse, publish and log alike).
 """
 
 from __future__ import annotations
@@ -30,7 +34,15 @@ from ..accuracy.workspace import grid_shape
 from . import conversions
 from .log_session import LogSession
 from .parameters import NodeSettings
-from .worker_jobs import MapReply, batch_in_worker, map_in_worker
+from .replies import ReplySender, send_responses_from
+from .worker_jobs import (
+    MapReply,
+    batch_in_worker,
+    certify_gap_of,
+    certify_gap_problems,
+    fill_certificate,
+    map_in_worker,
+)
 from .workers import BrokenProcessPool, ComputeWorker, await_worker
 
 #: A map request with more grid nodes than this is refused (memory and time).
@@ -59,6 +71,7 @@ def map_request_problems(request, settings, method: str, step: float) -> list[st
         problems.append(f"method: {error}")
     if not math.isfinite(request.phi):
         problems.append(f"phi must be finite (got {request.phi})")
+    problems += certify_gap_problems(request)
     if not (math.isfinite(step) and step >= MIN_MAP_RESOLUTION):
         problems.append(
             f"resolution must be >= {MIN_MAP_RESOLUTION} m, or 0 for the default "
@@ -135,7 +148,7 @@ class MapAndBatchServices:
         # Reentrant: every request is taken at once and queued for the worker (or refused when
         # too many wait), so none waits unseen in the middleware's queue; the deeper service
         # queue absorbs bursts until the executor takes them.
-        group = ReentrantCallbackGroup()
+        self.callback_group = group = ReentrantCallbackGroup()
         service_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH)
         self.map_service = node.create_service(
             ComputeErrorMap,
@@ -164,13 +177,58 @@ class MapAndBatchServices:
             )
             for name in ("position", "orientation")
         }
+        self.map_action_name = f"{node.get_fully_qualified_name()}/error_map"
         self._worker = ComputeWorker()
         self._map_calls = 0
         self._waiting_jobs = 0
+        # Responses, map topics and logged maps leave on this thread, each response before
+        # what its map publishes and logs (_after_map_reply).
+        self._sender = ReplySender(self._logger.error)
+        self._after_reply: dict[int, tuple] = {}  # id(response) -> deliver_map arguments
+        send_responses_from(self.map_service, self._sender, then=self._after_map_reply)
+        send_responses_from(self.batch_service, self._sender)
 
     def close(self) -> None:
-        """Stop the worker (a computation still running is abandoned)."""
+        """Send the replies still queued, then stop the worker (a computation still running is
+        abandoned)."""
+        self._sender.close()
         self._worker.close()
+
+    def check_map(self, request) -> tuple[str, float, list[str]]:
+        """``(method, step, problems)`` of a map request or goal: its method and grid step with
+        the node's defaults filled in, and why it is refused (empty: accepted)."""
+        settings = self._settings
+        method = request.method or settings.method
+        step = request.resolution or settings.map_resolution
+        return method, step, map_request_problems(request, settings, method, step)
+
+    def deliver_map(self, goal, result, reply: MapReply | None) -> None:
+        """For the ``~/error_map`` action, each goal that ended (``reply`` None when no map was
+        computed): its goal and result logged, its map published, on the sender's thread."""
+        self._map_calls += 1
+        call_id = self._map_calls
+        self._sender.submit(self._deliver, self.map_action_name, call_id, goal, result, reply)
+
+    def _after_map_reply(self, response) -> None:
+        """On the sender's thread, once a map response is sent: publish and log its map."""
+        arguments = self._after_reply.pop(id(response), None)
+        if arguments is not None:
+            self._deliver(*arguments)
+
+    def _deliver(self, name: str, call_id: int, request, response, reply) -> None:
+        """Publish ``reply``'s map topics (if any) and log ``request`` and ``response`` on
+        ``name``'s request/response channels (the request only if not logged yet)."""
+        if request is not None:
+            logged = conversions.map_request_message(request, call_id)
+            self._log.write_request(name, call_id, logged)
+        header = Header(stamp=self._clock.now().to_msg(), frame_id=self._settings.map_frame_id)
+        self._log.write_response(name, call_id, conversions.map_message(response, call_id, header))
+        if reply is None:
+            return
+        for key, (image, raw) in map_messages(reply, header.stamp, header.frame_id).items():
+            image_publisher, raw_publisher = self.map_publishers[key]
+            image_publisher.publish(image)
+            raw_publisher.publish(raw)
 
     def submit(self, function, *args):
         """``function(*args)`` in this worker process, as a ``concurrent.futures.Future``: for
@@ -207,7 +265,10 @@ class MapAndBatchServices:
             response.success, response.message = False, "; ".join(problems)
             return response
         started = time.perf_counter()
-        poses = np.column_stack([request.x, request.y, request.phi]).reshape(-1, 3)
+        # The request's columns are array.array buffers: one copy into the (N, 3) poses.
+        poses = np.column_stack(
+            [np.frombuffer(request.x), np.frombuffer(request.y), np.frombuffer(request.phi)]
+        ).reshape(-1, 3)
         try:
             columns = await self._in_worker(
                 batch_in_worker, settings.design, poses, method, settings.edge_points
@@ -221,37 +282,38 @@ class MapAndBatchServices:
     async def _on_map_request(self, request, response):
         self._map_calls += 1
         call_id = self._map_calls
-        request_message = conversions.map_request_message(request, call_id)
-        self._log.write_request(self.map_service_name, call_id, request_message)
+        self._log.write_request(
+            self.map_service_name, call_id, conversions.map_request_message(request, call_id)
+        )
+        reply = None
         try:
-            await self._compute_map(request, response)
+            reply = await self._compute_map(request, response)
         except Exception as error:  # noqa: BLE001 - a failed map must not stop the node
             response.success = False
             response.message = f"map refused or failed: {error}"
             self._logger.error(response.message)
-        header = Header(stamp=self._clock.now().to_msg(), frame_id=self._settings.map_frame_id)
-        answer = conversions.map_message(response, call_id, header)
-        self._log.write_response(self.map_service_name, call_id, answer)
+        if reply is None:
+            fill_certificate(response, None)
+        # Logged and published once the response has left (send_responses_from's ``then``).
+        self._after_reply[id(response)] = (self.map_service_name, call_id, None, response, reply)
         return response
 
-    async def _compute_map(self, request, response) -> None:
+    async def _compute_map(self, request, response) -> MapReply | None:
+        """Fill ``response``; the worker's reply, or None when the request is refused."""
         settings = self._settings
-        method = request.method or settings.method
-        step = request.resolution or settings.map_resolution
-        problems = map_request_problems(request, settings, method, step)
+        method, step, problems = self.check_map(request)
         if problems:
             response.success, response.message = False, "; ".join(problems)
-            return
+            return None
+        gap = certify_gap_of(request)
         self._logger.info(
             f"computing error map at phi = {request.phi:.6g} rad, step {step} m, {method}"
+            + (f", certified to a gap of {gap:g}" if gap is not None else "")
         )
         reply = await self._in_worker(
-            map_in_worker, settings.design, request.phi, step, method, settings.edge_points
+            map_in_worker, settings.design, request.phi, step, method, settings.edge_points, 0, gap
         )
         conversions.fill_map_response(response, reply.error_map)
+        reply.fill_certificate(response)
         self._logger.info(f"error map done: {response.message}")
-        stamp = self._clock.now().to_msg()
-        for name, (image, raw) in map_messages(reply, stamp, settings.map_frame_id).items():
-            image_publisher, raw_publisher = self.map_publishers[name]
-            image_publisher.publish(image)
-            raw_publisher.publish(raw)
+        return reply

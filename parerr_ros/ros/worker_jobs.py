@@ -5,6 +5,10 @@ which pickle as one block each and which rclpy's generated setters and converter
 are (a buffer copy, no per-element work), so the node's executor thread never touches a
 per-pose Python object.
 
+A map may come with its certified bound (``certify_gap`` not None): :func:`.maps.certify.certify`
+over the design's workspace at the map's orientation, after the grid, within
+:data:`CERTIFY_MAX_SECONDS`; its figures are :attr:`MapReply.certificate`.
+
 A map job numbered ``job_id > 0`` reports its progress through the worker's job channel (see
 :func:`.workers.report_progress`) and stops between chunks once the node asks to cancel it
 (:func:`.workers.cancel_requested`), raising :class:`MapCanceledError`. Chunks are sized so that one
@@ -15,6 +19,7 @@ cancel waits.
 from __future__ import annotations
 
 import array
+import math
 import time
 from dataclasses import dataclass
 
@@ -32,18 +37,87 @@ CHUNK_SECONDS = 0.05
 FIRST_CHUNK_POSES = {"corners": 5_000, "edges": 200, "auto": 200, "exhaustive": 4}
 #: Least time between two progress reports of a map job [s] (the node forwards at 5 Hz).
 REPORT_PERIOD = 0.1
+#: Relative gap (U - L) / L a certification aims at when the request says 0.
+DEFAULT_CERTIFY_GAP = 0.01
+#: Time budget of one certification [s]: past it the bound is returned as it stands (still an
+#: upper bound, with a wider gap; certify_status says so).
+CERTIFY_MAX_SECONDS = 120.0
+#: The response fields a certification fills, each NaN (certify_status "") when not asked.
+CERTIFY_FIELDS = (
+    "certified_position_upper",
+    "certified_orientation_upper",
+    "certified_position_lower",
+    "certified_orientation_lower",
+    "certified_flagged_fraction",
+)
 
 
 class MapCanceledError(Exception):
     """The node canceled this map job; raised between two chunks."""
 
 
+def certify_gap_of(request) -> float | None:
+    """The certification gap a map request or goal asks for; None when it asks for none."""
+    if not request.certify:
+        return None
+    return request.certify_gap or DEFAULT_CERTIFY_GAP
+
+
+def certify_gap_problems(request) -> list[str]:
+    """Why a request's ``certify_gap`` is refused (empty when it is accepted)."""
+    gap = request.certify_gap
+    if not (math.isfinite(gap) and gap >= 0.0):
+        return [
+            f"certify_gap must be a finite relative gap >= 0, or 0 for "
+            f"{DEFAULT_CERTIFY_GAP} (got {gap})"
+        ]
+    return []
+
+
 @dataclass
 class MapReply:
-    """A map and its two colour images (rgb8 rows, north up), built in the worker."""
+    """A map and its two colour images (rgb8 rows, north up), built in the worker, and its
+    certified bound when one was asked for (response field name -> value, SI units)."""
 
     error_map: ErrorMap
     images: dict[str, tuple[int, int, bytes]]  # name -> (height, width, rgb8 bytes)
+    certificate: dict | None = None
+
+    def fill_certificate(self, response):
+        """Assign the certification fields of a ``ComputeErrorMap`` response or result."""
+        return fill_certificate(response, self.certificate)
+
+
+def fill_certificate(response, certificate: dict | None):
+    """The certification fields of ``response`` from ``certificate`` (NaN and "" when None)."""
+    certificate = certificate or {}
+    for name in CERTIFY_FIELDS:
+        setattr(response, name, float(certificate.get(name, math.nan)))
+    response.certify_status = str(certificate.get("certify_status", ""))
+    return response
+
+
+def certificate_of(bound) -> dict:
+    """A :class:`~.maps.certify.CertifiedBound` as the response's certification fields."""
+    if bound.reached:
+        status = f"gap {bound.gap:g} reached"
+    elif not bound.complete:
+        status = f"budget spent before the gap {bound.gap:g} was reached"
+    else:
+        status = f"gap {bound.gap:g} not reached"
+    status += (
+        f" (position gap {bound.position_gap:.3g}, orientation gap {bound.orientation_gap:.3g}"
+        f", {bound.certified_cells} cells certified, {bound.flagged_cells} flagged"
+        f", {bound.seconds:.1f} s)"
+    )
+    return {
+        "certified_position_upper": bound.position_upper,
+        "certified_orientation_upper": bound.orientation_upper,
+        "certified_position_lower": bound.position_lower.value,
+        "certified_orientation_lower": bound.orientation_lower.value,
+        "certified_flagged_fraction": bound.flagged_fraction,
+        "certify_status": status,
+    }
 
 
 @dataclass
@@ -94,10 +168,18 @@ class _MapTracker:
 
 
 def map_in_worker(
-    design: RobotDesign, phi: float, step: float, method: str, edge_points: int, job_id: int = 0
+    design: RobotDesign,
+    phi: float,
+    step: float,
+    method: str,
+    edge_points: int,
+    job_id: int = 0,
+    certify_gap: float | None = None,
 ) -> MapReply:
-    """The error map and its images. ``job_id > 0``: with progress reports and cancel checks
-    (chunks of about :data:`CHUNK_SECONDS`); 0: in the map's default chunks, no reports."""
+    """The error map and its images, and its certified bound when ``certify_gap`` is given.
+    ``job_id > 0``: with progress reports and cancel checks (chunks of about
+    :data:`CHUNK_SECONDS`; the certification checks at each of its progress steps); 0: in the
+    map's default chunks, no reports."""
     from ..plots import colour_image
 
     if job_id:
@@ -122,7 +204,28 @@ def map_in_worker(
     ):
         pixels = colour_image(grid, cmap)
         images[name] = (pixels.shape[0], pixels.shape[1], pixels.tobytes())
-    return MapReply(error_map, images)
+    certificate = None
+    if certify_gap is not None:
+        certificate = certificate_of(_certify(design, phi, certify_gap, job_id))
+    return MapReply(error_map, images, certificate)
+
+
+def _certify(design: RobotDesign, phi: float, gap: float, job_id: int):
+    """The certified bound over the design's workspace at ``phi``; a job's cancel stops it."""
+    from ..maps.certify import certify
+
+    def check_cancel(_fraction: float, _text: str) -> None:
+        if job_id and workers.cancel_requested(job_id):
+            raise MapCanceledError(f"map job {job_id} canceled during its certification")
+
+    return certify(
+        design,
+        design.workspace,
+        (phi, phi),
+        gap=gap,
+        max_seconds=CERTIFY_MAX_SECONDS,
+        progress=check_cancel,
+    )
 
 
 def _column(values: np.ndarray, typecode: str) -> array.array:
