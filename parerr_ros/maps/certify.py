@@ -626,7 +626,8 @@ def certify(
         orientation_upper=orientation_upper,
         certified_cells=certified_cells,
         flagged_cells=len(flagged_cells),
-        flagged_fraction=flagged_measure / total if total > 0 else 0.0,
+        # the clipped areas add up to the region's up to rounding: never report more than all
+        flagged_fraction=min(flagged_measure / total, 1.0) if total > 0 else 0.0,
         flagged_reasons=flagged_reasons,
         seconds=time.monotonic() - started,
         items=evaluated,

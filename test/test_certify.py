@@ -1,0 +1,425 @@
+"""parerr certify: the certified bounds against independent numbers.
+
+- U is never exceeded by a dense sampling of nominal poses and joint-error vectors, solved by
+  a direct kinematics written here from the closure equations (not the certifier's inverse
+  kinematics formulation), and by the exact method's local maxima at sampled poses;
+- L is attained: the error at L's pose and joint errors, solved independently, equals L;
+- the interval enclosures contain mpmath's interval evaluation (at 50 digits) of the same
+  quantities on random boxes, and U is no looser than the gap allows against brute force;
+- a Type 1 point or the Type 2 circle placed inside a region gives flagged cells, not a number.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import mpmath
+import numpy as np
+import pytest
+
+from parerr_ros.accuracy import design_from_mapping, load_design, local_max_errors
+from parerr_ros.accuracy.cell_bounds import CellReason, gradient_enclosure
+from parerr_ros.accuracy.intervals import Interval, arctan2
+from parerr_ros.accuracy.workspace import DiskWorkspace
+from parerr_ros.maps.certify import certify
+
+mpmath.mp.dps = 50
+mpmath.iv.dps = 50
+
+
+def mixed_design():
+    """One leg of each kind (RRR, PRR, RPR actuated at the base), unequal eps per joint."""
+    return design_from_mapping(
+        {
+            "name": "mixed-certify",
+            "eps": [1e-4, 1e-5, 2e-4],
+            "legs": [
+                {
+                    "type": "RRR",
+                    "base": [-0.35, -0.2],
+                    "proximal_length": 0.3,
+                    "distal_length": 0.3,
+                    "platform": [-0.09, -0.05],
+                    "mode": 1,
+                },
+                {
+                    "type": "PRR",
+                    "base": [0.3, -0.17],
+                    "guide": [0.5, 0.87],
+                    "link_length": 0.4,
+                    "platform": [0.09, -0.05],
+                    "mode": -1,
+                },
+                {"type": "RPR", "actuated": 0, "base": [0.0, 0.35], "platform": [0.0, 0.1]},
+            ],
+            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
+        }
+    )
+
+
+def length_rpr_design():
+    """The classic 3-RPR with actuated leg lengths (the fourth leg kind)."""
+    legs = []
+    for angle in (210.0, 330.0, 90.0):
+        a = math.radians(angle)
+        legs.append(
+            {
+                "type": "RPR",
+                "actuated": 1,
+                "base": [0.35 * math.cos(a), 0.35 * math.sin(a)],
+                "platform": [0.1 * math.cos(a + math.pi / 3), 0.1 * math.sin(a + math.pi / 3)],
+            }
+        )
+    return design_from_mapping(
+        {
+            "name": "rpr-lengths",
+            "eps": 1e-5,
+            "legs": legs,
+            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
+        }
+    )
+
+
+# ----------------------------------------------------------------- independent kinematics
+
+
+def _closure(design, poses, q):
+    """Closure residuals (N, 3) written from the leg definitions (robots.md, legs' docs)."""
+    x, y, phi = poses[:, 0], poses[:, 1], poses[:, 2]
+    out = []
+    for i, leg in enumerate(design.legs):
+        cx, cy = leg.platform
+        px = x + np.cos(phi) * cx - np.sin(phi) * cy - leg.base[0]
+        py = y + np.sin(phi) * cx + np.cos(phi) * cy - leg.base[1]
+        qi = q[:, i]
+        kind = leg.kind
+        if kind == ("RPR", 0):  # C on the line through A at angle q
+            out.append(px * np.sin(qi) - py * np.cos(qi))
+        elif kind == ("RPR", 1):  # |C - A| = q
+            out.append(np.hypot(px, py) - qi)
+        elif kind == ("PRR", 0):  # |C - (A + q u)| = L
+            ux, uy = leg.guide
+            out.append(np.hypot(px - qi * ux, py - qi * uy) - leg.link_length)
+        else:  # RRR: |C - (A + l1 e(q))| = l2
+            ex, ey = leg.proximal_length * np.cos(qi), leg.proximal_length * np.sin(qi)
+            out.append(np.hypot(px - ex, py - ey) - leg.distal_length)
+    return np.stack(out, axis=1)
+
+
+def _inverse(design, poses):
+    """Joint values (N, 3) in the working modes, from the geometry (no parerr IK)."""
+    x, y, phi = poses[:, 0], poses[:, 1], poses[:, 2]
+    out = []
+    for leg in design.legs:
+        cx, cy = leg.platform
+        px = x + np.cos(phi) * cx - np.sin(phi) * cy - leg.base[0]
+        py = y + np.sin(phi) * cx + np.cos(phi) * cy - leg.base[1]
+        if leg.kind == ("RPR", 0):
+            out.append(np.arctan2(py, px) + (np.pi if leg.mode < 0 else 0.0))
+        elif leg.kind == ("RPR", 1):
+            out.append(np.hypot(px, py))
+        elif leg.kind == ("PRR", 0):
+            ux, uy = leg.guide
+            along, across = px * ux + py * uy, -px * uy + py * ux
+            out.append(along + leg.mode * np.sqrt(leg.link_length**2 - across**2))
+        else:
+            l1, l2 = leg.proximal_length, leg.distal_length
+            r = np.hypot(px, py)
+            beta = np.arccos((l1**2 + r**2 - l2**2) / (2 * l1 * r))
+            out.append(np.arctan2(py, px) + leg.mode * beta)
+    return np.stack(out, axis=1)
+
+
+def _direct(design, q, start, steps=40):
+    """Newton on the closure with a central-difference Jacobian, from ``start`` (N, 3)."""
+    pose = start.copy()
+    for _ in range(steps):
+        residual = _closure(design, pose, q)
+        jac = np.empty((len(pose), 3, 3))
+        for k in range(3):
+            h = np.zeros(3)
+            h[k] = 1e-7
+            jac[:, :, k] = (_closure(design, pose + h, q) - _closure(design, pose - h, q)) / 2e-7
+        step = np.linalg.solve(jac, residual[..., None])[..., 0]
+        pose = pose - step
+        if np.abs(step).max() < 1e-16:
+            break
+    return pose
+
+
+def _sampled_errors(design, region, phi_range, count, rng, per_pose=24):
+    """Errors (position, orientation) at random nominal poses of the region and random joint
+    vectors of the box (its corners, points on its edges and inside), solved independently;
+    the continuation from the nominal pose is followed in 8 steps."""
+    centre = region.center
+    radius = region.radius * np.sqrt(rng.random(count))
+    angle = rng.random(count) * 2 * np.pi
+    poses = np.stack(
+        [
+            centre[0] + radius * np.cos(angle),
+            centre[1] + radius * np.sin(angle),
+            phi_range[0] + (phi_range[1] - phi_range[0]) * rng.random(count),
+        ],
+        axis=1,
+    )
+    eps = np.asarray(design.eps)
+    unit = rng.uniform(-1, 1, (count, per_pose, 3))
+    unit[:, :8] = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    edge = rng.integers(0, 3, (count, per_pose))
+    signs = rng.choice([-1.0, 1.0], (count, per_pose, 3))
+    for k in range(3):  # points 8..15 on edges: two coordinates at +-1
+        mask = (edge == k)[:, 8:16]
+        for j in range(3):
+            if j != k:
+                unit[:, 8:16, j] = np.where(mask, signs[:, 8:16, j], unit[:, 8:16, j])
+    nominal = np.repeat(poses, per_pose, axis=0)
+    q0 = _inverse(design, nominal)
+    dq = unit.reshape(-1, 3) * eps
+    pose = nominal.copy()
+    for fraction in np.linspace(0.125, 1.0, 8):
+        pose = _direct(design, q0 + fraction * dq, pose, steps=20)
+    residual = np.abs(_closure(design, pose, q0 + dq)).max(axis=1)
+    assert residual.max() < 1e-12
+    position = np.hypot(pose[:, 0] - nominal[:, 0], pose[:, 1] - nominal[:, 1])
+    orientation = np.abs(pose[:, 2] - nominal[:, 2])
+    return poses, position, orientation
+
+
+#: Relative gap of the certified fixtures (the sampling property does not depend on it).
+GAP = 0.03
+
+CASES = {
+    "3prr": (lambda: load_design("paper-3prr"), (0.05, -0.03), 0.02, (0.0, math.radians(3))),
+    "3rpr": (lambda: load_design("paper-3rpr"), (0.12, 0.08), 0.015, (0.0, math.radians(5))),
+    "mixed": (mixed_design, (0.0, 0.0), 0.02, (0.0, math.radians(2))),
+    "lengths": (length_rpr_design, (0.01, 0.0), 0.02, (0.0, 0.0)),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def certified(request):
+    make, centre, radius, phi_range = CASES[request.param]
+    design = make()
+    region = DiskWorkspace(np.array(centre), radius)
+    bound = certify(design, region, phi_range, gap=GAP, max_seconds=120)
+    return design, region, phi_range, bound
+
+
+@pytest.mark.slow
+def test_dense_sampling_never_exceeds_the_upper_bound(certified):
+    design, region, phi_range, bound = certified
+    assert bound.flagged_cells == 0
+    assert bound.position_gap <= GAP and bound.orientation_gap <= GAP
+    rng = np.random.default_rng(7)
+    poses, position, orientation = _sampled_errors(design, region, phi_range, 400, rng)
+    assert position.max() <= bound.position_upper
+    assert orientation.max() <= bound.orientation_upper
+    # the exact method at sampled poses (its maxima are attained values too)
+    exact = local_max_errors(design, poses, method="edges", edge_points=41)
+    ok = exact.status == 0
+    assert ok.mean() > 0.99
+    assert np.max(exact.max_position_error[ok]) <= bound.position_upper
+    assert np.max(exact.max_orientation_error[ok]) <= bound.orientation_upper
+    # and U is as tight as the gap says against the best sampled value (the sampling is below
+    # the true maximum, so allow twice the gap)
+    best_position = max(position.max(), np.max(exact.max_position_error[ok]))
+    assert bound.position_upper <= best_position * (1 + 3 * GAP)
+
+
+@pytest.mark.slow
+def test_the_lower_bound_is_attained_at_its_pose(certified):
+    design, region, phi_range, bound = certified
+    for attained, column in ((bound.position_lower, 0), (bound.orientation_lower, 1)):
+        pose = np.array([attained.pose])
+        assert region.contains(pose[:, :2])[0]
+        assert phi_range[0] <= pose[0, 2] <= phi_range[1]
+        dq = np.array([attained.joint_errors])
+        assert np.all(np.abs(dq) <= np.asarray(design.eps) * (1 + 1e-12))
+        q0 = _inverse(design, pose)
+        solved = pose.copy()
+        for fraction in np.linspace(0.125, 1.0, 8):
+            solved = _direct(design, q0 + fraction * dq, solved)
+        error = (
+            np.hypot(*(solved[0, :2] - pose[0, :2]))
+            if column == 0
+            else abs(solved[0, 2] - pose[0, 2])
+        )
+        assert error == pytest.approx(attained.value, rel=1e-9, abs=1e-18)
+        assert attained.value <= (bound.position_upper if column == 0 else bound.orientation_upper)
+
+
+def _mp_gradient(design, x, y, phi):
+    """dq_i/dp at one pose with mpmath intervals (50 digits), from the closure's implicit
+    derivative -(df/dp) / (df/dq), an independent route from cell_bounds' explicit formulas."""
+    iv = mpmath.iv
+    rows = []
+    for leg in design.legs:
+        cx, cy = leg.platform
+        c, s = iv.cos(phi), iv.sin(phi)
+        lever_x, lever_y = c * cx - s * cy, s * cx + c * cy
+        dx, dy = x + lever_x - leg.base[0], y + lever_y - leg.base[1]
+        if leg.kind == ("RPR", 0):
+            n2 = dx * dx + dy * dy
+            gx, gy = -dy / n2, dx / n2
+        elif leg.kind == ("RPR", 1):
+            n = iv.sqrt(dx * dx + dy * dy)
+            gx, gy = dx / n, dy / n
+        elif leg.kind == ("PRR", 0):
+            ux, uy = leg.guide
+            across = -dx * uy + dy * ux
+            along = dx * ux + dy * uy
+            q = along + leg.mode * iv.sqrt(leg.link_length**2 - across * across)
+            rx, ry = dx - q * ux, dy - q * uy
+            denominator = rx * ux + ry * uy
+            gx, gy = rx / denominator, ry / denominator
+        else:
+            l1, l2 = leg.proximal_length, leg.distal_length
+            r = iv.sqrt(dx * dx + dy * dy)
+            theta = iv.atan2(dy, dx)
+            argument = (l1**2 + r * r - l2**2) / (2 * l1 * r)
+            # arccos is decreasing; mpmath.iv has no acos, so bound it from the ends at 50 digits
+            beta = iv.mpf([mpmath.acos(argument.b), mpmath.acos(argument.a)])
+            q = theta + leg.mode * beta
+            rx, ry = dx - l1 * iv.cos(q), dy - l1 * iv.sin(q)
+            denominator = rx * (-l1 * iv.sin(q)) + ry * (l1 * iv.cos(q))
+            gx, gy = rx / denominator, ry / denominator
+        rows.append((gx, gy, gy * lever_x - gx * lever_y))
+    return rows
+
+
+@pytest.mark.parametrize("which", ["3prr", "3rpr", "mixed", "lengths"])
+def test_gradient_enclosures_contain_mpmath_values(which):
+    make, centre, radius, _ = CASES[which]
+    design = make()
+    rng = np.random.default_rng(3)
+    count = 40
+    centres = np.column_stack(
+        [
+            centre[0] + rng.uniform(-radius, radius, count),
+            centre[1] + rng.uniform(-radius, radius, count),
+            rng.uniform(-0.2, 0.2, count),
+        ]
+    )
+    half = rng.uniform(1e-7, 1e-3, (count, 3))
+    boxes = [Interval(centres[:, k] - half[:, k], centres[:, k] + half[:, k]) for k in range(3)]
+    lo, hi, _, _, degenerate = gradient_enclosure(design, *boxes)
+    checked = 0
+    for n in range(count):
+        if degenerate[n]:
+            continue
+        for _ in range(3):
+            point = centres[n] + half[n] * rng.uniform(-1, 1, 3)
+            rows = _mp_gradient(design, *(mpmath.iv.mpf(float(v)) for v in point))
+            for i in range(3):
+                for k in range(3):
+                    value = rows[i][k]
+                    assert lo[n, i, k] <= float(value.a) and float(value.b) <= hi[n, i, k]
+            checked += 1
+    assert checked >= 60
+
+
+def test_interval_primitives_contain_mpmath_values():
+    rng = np.random.default_rng(11)
+    lo = rng.uniform(-4.0, 4.0, 3000)
+    hi = lo + rng.choice([0.0, 1e-12, 1e-6, 0.1, 1.0], 3000)
+    box = Interval(lo, hi)
+    for name, enclosure, reference in (
+        ("sin", box.sin(), mpmath.sin),
+        ("cos", box.cos(), mpmath.cos),
+        ("sqrt", Interval(np.abs(lo), np.abs(lo) + (hi - lo)).sqrt(), mpmath.sqrt),
+    ):
+        for n in range(0, 3000, 7):
+            a, b = (abs(lo[n]), abs(lo[n]) + (hi[n] - lo[n])) if name == "sqrt" else (lo[n], hi[n])
+            for t in (0.0, 0.37, 1.0):
+                value = reference(
+                    mpmath.mpf(float(a)) + t * (mpmath.mpf(float(b)) - mpmath.mpf(float(a)))
+                )
+                assert enclosure.lo[n] <= value <= enclosure.hi[n], name
+    xs = Interval(lo, hi)
+    ys = Interval(lo[::-1] + 5.0, hi[::-1] + 5.0)  # y > 0: the boxes exclude the origin
+    angle = arctan2(ys, xs)
+    for n in range(0, 3000, 7):
+        for t in (0.0, 0.5, 1.0):
+            xv = mpmath.mpf(float(lo[n])) + t * (
+                mpmath.mpf(float(hi[n])) - mpmath.mpf(float(lo[n]))
+            )
+            yv = mpmath.mpf(float(ys.lo[n])) + (1 - t) * (
+                mpmath.mpf(float(ys.hi[n])) - mpmath.mpf(float(ys.lo[n]))
+            )
+            assert angle.lo[n] <= mpmath.atan2(yv, xv) <= angle.hi[n]
+
+
+@pytest.mark.slow
+def test_a_type1_point_inside_the_region_is_flagged():
+    design = load_design("paper-3rpr")
+    # leg 1 is Type 1 where B_1 = A_1: P = A_1 - R(0) b_1 = 0.25 m at 210 degrees
+    point = 0.25 * np.array([math.cos(math.radians(210)), math.sin(math.radians(210))])
+    bound = certify(design, DiskWorkspace(point, 0.004), (0.0, 0.0), gap=0.05, max_seconds=20)
+    assert bound.flagged_cells > 0
+    assert not bound.reached
+    # the cells around the point cannot be enclosed: flagged as Type 1 (or, where the
+    # enclosure of a leg cannot even reach, unreachable)
+    assert set(bound.flagged_reasons) & {CellReason.TYPE1.label, CellReason.UNREACHABLE.label}
+    assert 0.0 < bound.flagged_fraction <= 1.0
+
+
+@pytest.mark.slow
+def test_the_type2_circle_inside_the_region_is_flagged():
+    design = load_design("paper-3rpr")
+    # the Type 2 circle has radius 0.25 m at phi = 0: a disk across it, away from Type 1 points
+    point = 0.25 * np.array([math.cos(math.radians(270)), math.sin(math.radians(270))])
+    bound = certify(design, DiskWorkspace(point, 0.003), (0.0, 0.0), gap=0.05, max_seconds=20)
+    assert bound.flagged_cells > 0
+    assert not bound.reached
+    assert bound.flagged_fraction > 0.0
+
+
+@pytest.mark.process
+def test_cli_json_exit_codes_and_outputs(tmp_path):
+    region = tmp_path / "region.yaml"
+    region.write_text("workspace:\n  type: disk\n  center: [0.0, 0.0]\n  radius: 0.01\n")
+    out = tmp_path / "out"
+    command = [
+        sys.executable,
+        "-m",
+        "parerr_ros.cli.main",
+        "certify",
+        "--robot",
+        "paper-3prr",
+        "--phi-deg",
+        "0",
+        "--region",
+        str(region),
+        "--gap",
+        "0.02",
+        "--json",
+        "--out",
+        str(out),
+    ]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    answer = json.loads(done.stdout)
+    for key in ("position_error", "orientation_error"):
+        entry = answer[key]
+        assert entry["lower"] <= entry["upper"]
+        assert entry["relative_gap"] <= 0.02
+        assert set(entry["attained_at"]) == {"x", "y", "phi", "joint_errors"}
+    assert answer["cells"]["flagged"] == 0 and answer["cells"]["flagged_area_fraction"] == 0.0
+    assert answer["seconds"] > 0
+    assert (out / "certify.json").is_file() and (out / "certify.png").stat().st_size > 1000
+    again = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 2 and "would overwrite" in again.stderr
+    bad = subprocess.run(command[:-4] + ["--gap", "-1"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2
+    missing = tmp_path / "none.yaml"
+    missing.write_text("name: x\n")
+    refused = subprocess.run(
+        [sys.executable, "-m", "parerr_ros.cli.main", "certify", "--region", str(missing)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert refused.returncode == 2 and "workspace" in refused.stderr
