@@ -590,14 +590,15 @@ def test_action_on_the_node_while_the_pose_stream_is_answered(prr):
 
 
 def test_feedback_goes_on_while_a_chunk_is_computed(prr):
-    """One chunk that takes 1.2 s: the feedback does not wait for it (every 0.25 s)."""
-    harness = ActionHarness(prr, delay=1.2)
+    """One chunk that takes 2 s: the feedback does not wait for it (every 0.25 s, so about 8
+    messages while it runs; 3 leave room for a loaded machine)."""
+    harness = ActionHarness(prr, delay=2.0)
     try:
         goal_handle, feedback = harness.send(np.array([[0.0, 0.0, 0.0]]), 1e-3, 0.1)
         answer = harness.result(goal_handle)
-        assert answer.result.success
+        assert answer.result.success, answer.result.message
         waiting = [m for m in feedback if m.feedback.samples_done == 0]
-        assert len(waiting) >= 3  # the first one, then while the chunk was computed
+        assert len(waiting) >= 3, f"{len(feedback)} feedback messages"
         assert feedback[-1].feedback.fraction_done == 1.0
     finally:
         harness.close()
