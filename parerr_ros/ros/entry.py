@@ -1,10 +1,22 @@
 """Console script ``parerr_node`` (also ``ros2 run parerr_ros parerr_node``): start-up, spin,
 Ctrl-C.
 
-Ctrl-C (or SIGTERM) at any moment ends in a clean exit: during the imports (rclpy, the message
-packages, the kernel: a second or more) and during the node's set-up with one line and exit
-status 130 instead of a traceback; while spinning with status 0, the log finalized and the
-worker stopped. A bad argument, params file or parameter ends in one line and status 2.
+Ctrl-C (SIGINT) at any moment ends in a clean exit, never a traceback and never lost:
+
+- during the start-up (the imports: rclpy, the message packages, the kernel, a second or more;
+  the command line's checks; the node's set-up; up to the first spin): the node closes what it
+  had opened (the log is finalized), one line ``parerr_node: interrupted during start-up`` and
+  exit status 130;
+- while spinning: a clean shutdown (log finalized, worker stopped), exit status 0.
+
+The SIGINT handler is installed first, before anything that takes time: it records the signal
+and raises KeyboardInterrupt where the start-up is. A KeyboardInterrupt that some library code
+swallows is not lost: the recorded signal is checked again before spinning (and rclpy's own
+handler, which chains to this one, has shut its context down, so the set-up fails on its next
+rcl call). SIGTERM is rclpy's: it shuts the context down, which ends the spin (status 0).
+
+A bad argument, params file or parameter ends in one line and status 2 (see :mod:`.arguments`,
+which checks the command line before rclpy reads it); ``--help`` prints the usage (status 0).
 
 This module imports nothing heavy at its top for that reason: the imports are part of the
 start-up that Ctrl-C may interrupt.
@@ -12,49 +24,97 @@ start-up that Ctrl-C may interrupt.
 
 from __future__ import annotations
 
+import signal
 import sys
+
+INTERRUPTED_LINE = "parerr_node: interrupted during start-up"
 
 
 def interrupted_during_start_up() -> int:
     """Exit status 130 (SIGINT) with one line instead of a traceback."""
-    print("parerr_node: interrupted during start-up", file=sys.stderr)
+    print(INTERRUPTED_LINE, file=sys.stderr)
     return 130
+
+
+class _Interrupts:
+    """SIGINT recorded (``pending``); the first one raises KeyboardInterrupt where the main
+    thread is, later ones are only recorded (the clean-up it started runs to its end)."""
+
+    def __init__(self) -> None:
+        self.pending = False
+        signal.signal(signal.SIGINT, self._on_sigint)
+
+    def _on_sigint(self, signum, frame) -> None:
+        if not self.pending:
+            self.pending = True
+            raise KeyboardInterrupt
 
 
 def run(args: list[str] | None = None) -> int:
     """Start the node on ``args`` (default ``sys.argv``), spin it until Ctrl-C or SIGTERM,
     close it; the process's exit status."""
+    interrupts = _Interrupts()
+    argv = sys.argv[1:] if args is None else args  # rcl reads args from its first item
+    node = executor = None
+    spinning = False
     try:
         import rclpy
+        from rclpy.executors import ExternalShutdownException
 
+        from .arguments import check_command_line
         from .node import AccuracyNode, create_executor
-    except KeyboardInterrupt:
-        return interrupted_during_start_up()
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as error:  # rcl's parse of --ros-args / the params file
-        print(f"parerr_node: bad arguments or params file: {error}", file=sys.stderr)
-        return 2
-    node = _start(AccuracyNode)
-    if isinstance(node, int):
-        return node
-    executor = create_executor()
-    executor.add_node(node)
-    from rclpy.executors import ExternalShutdownException
 
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        status, lines = check_command_line(list(argv))
+        try:
+            for line in lines:
+                print(line, file=sys.stdout if status == 0 else sys.stderr, flush=True)
+        except BrokenPipeError:  # --help | head
+            return status or 0
+        if status is not None:
+            return status
+        try:
+            rclpy.init(args=args)
+        except RuntimeError as error:  # rcl's parse of --ros-args / the params file
+            print(f"parerr_node: bad arguments or params file: {error}", file=sys.stderr)
+            return 2
+        node = _start(AccuracyNode, interrupts)
+        if isinstance(node, int):
+            status, node = node, None
+            return status
+        executor = create_executor()
+        executor.add_node(node)
+        if interrupts.pending:  # a KeyboardInterrupt swallowed on the way: not lost
+            raise KeyboardInterrupt
+        spinning = True
+        try:
+            executor.spin()
+        except ExternalShutdownException:  # SIGTERM (rclpy's handler) while spinning
+            pass
+    except KeyboardInterrupt:
+        if not spinning:
+            _close(node)
+            return interrupted_during_start_up()
+    interrupts.pending = True  # from here on a SIGINT only waits for the clean-up
+    node.close()
+    executor.shutdown(timeout_sec=1.0)
+    node.destroy_node()
+    rclpy.try_shutdown()
     return 0
 
 
-def _start(node_class):
+def _close(node) -> None:
+    """After an interrupted start-up: close the node if it was built, shut rclpy down."""
+    try:
+        import rclpy
+    except BaseException:  # interrupted while importing it: nothing was started
+        return
+    if node is not None:
+        node.close()
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _start(node_class, interrupts: _Interrupts):
     """The node, or the exit status when it could not start (its reason printed)."""
     import rclpy
     from rclpy.exceptions import InvalidTopicNameException, ParameterException
@@ -65,16 +125,16 @@ def _start(node_class):
     try:
         return node_class()
     except (ConfigError, ParameterException, InvalidTopicNameException) as error:
+        if interrupts.pending:
+            raise KeyboardInterrupt from None
         print(f"parerr_node: bad configuration: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except ExternalShutdownException:
+        raise KeyboardInterrupt from None
     except Exception:
-        if rclpy.ok():
+        if rclpy.ok() and not interrupts.pending:
             raise
         # Ctrl-C during start-up: rclpy's handler shut the context down, so the next rcl call
         # of the constructor failed; the node has closed what it had opened.
-    status = interrupted_during_start_up()
-    rclpy.try_shutdown()
-    return status
+        raise KeyboardInterrupt from None

@@ -18,6 +18,9 @@ from rclpy.node import Node
 
 from ..accuracy import MAX_EDGE_POINTS, DesignError, RobotDesign, load_design, resolve_method
 
+#: The node's name: the key of its entry in a params file (``parerr:``).
+NODE_NAME = "parerr"
+
 POSE_TYPE_NAMES = ("PoseStamped", "Pose2D")
 #: Values of mcap_compression (after "" -> "none"): rosbag2's default and its usual choice.
 MCAP_COMPRESSIONS = ("none", "zstd")
@@ -55,6 +58,11 @@ PARAMETERS = {
     ),
     "diagnostics_period": (1.0, "period of the /diagnostics summary [s]"),
     "map_frame_id": ("stage", "frame_id of the published error-map images"),
+    "strict": (
+        True,
+        "refuse to start on unknown parameter names or a params file with no entry for the "
+        "node (false: warn and start)",
+    ),
 }
 
 
@@ -82,6 +90,7 @@ class NodeSettings:
     orientation_error_limit: float
     diagnostics_period: float
     map_frame_id: str
+    strict: bool
 
 
 def _descriptor(name: str, text: str, default) -> ParameterDescriptor:
@@ -134,7 +143,7 @@ def read_settings(node: Node) -> NodeSettings:
         value = values[name]
         if expected is float and isinstance(value, int) and not isinstance(value, bool):
             values[name] = value = float(value)
-        if not isinstance(value, expected) or isinstance(value, bool):
+        if not isinstance(value, expected) or (isinstance(value, bool) and expected is not bool):
             problems.append(f"{name}: must be a {expected.__name__} (got {value!r})")
     if problems:
         raise ConfigError("; ".join(problems))
