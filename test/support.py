@@ -15,6 +15,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 #: Generous: a loaded CI machine must never hit it.
 TIMEOUT = 60.0
 
@@ -158,3 +160,83 @@ def stamped(index: int, pose):
     are keyed by ``index + 1`` in :attr:`NodeClient.received`."""
     x, y, phi = pose
     return pose_stamped(x, y, phi, stamp_ns=1_000_000_000 + index + 1)
+
+
+# ------------------------------------------------ independent kinematics (numerical core)
+# The closure equations and inverse kinematics written from the leg definitions (robots.md and
+# the legs' docs), and a Newton solver with a finite-difference Jacobian: checks of the core
+# that do not reuse its own formulas.
+
+
+def closure(design, poses, q):
+    """Closure residuals (N, 3) written from the leg definitions (robots.md, legs' docs)."""
+    x, y, phi = poses[:, 0], poses[:, 1], poses[:, 2]
+    out = []
+    for i, leg in enumerate(design.legs):
+        cx, cy = leg.platform
+        px = x + np.cos(phi) * cx - np.sin(phi) * cy - leg.base[0]
+        py = y + np.sin(phi) * cx + np.cos(phi) * cy - leg.base[1]
+        qi = q[:, i]
+        kind = leg.kind
+        if kind == ("RPR", 0):  # C on the line through A at angle q
+            out.append(px * np.sin(qi) - py * np.cos(qi))
+        elif kind == ("RPR", 1):  # |C - A| = q
+            out.append(np.hypot(px, py) - qi)
+        elif kind == ("PRR", 0):  # |C - (A + q u)| = L
+            ux, uy = leg.guide
+            out.append(np.hypot(px - qi * ux, py - qi * uy) - leg.link_length)
+        else:  # RRR: |C - (A + l1 e(q))| = l2
+            ex, ey = leg.proximal_length * np.cos(qi), leg.proximal_length * np.sin(qi)
+            out.append(np.hypot(px - ex, py - ey) - leg.distal_length)
+    return np.stack(out, axis=1)
+
+
+def inverse(design, poses):
+    """Joint values (N, 3) in the working modes, from the geometry (no parerr IK)."""
+    x, y, phi = poses[:, 0], poses[:, 1], poses[:, 2]
+    out = []
+    for leg in design.legs:
+        cx, cy = leg.platform
+        px = x + np.cos(phi) * cx - np.sin(phi) * cy - leg.base[0]
+        py = y + np.sin(phi) * cx + np.cos(phi) * cy - leg.base[1]
+        if leg.kind == ("RPR", 0):
+            out.append(np.arctan2(py, px) + (np.pi if leg.mode < 0 else 0.0))
+        elif leg.kind == ("RPR", 1):
+            out.append(np.hypot(px, py))
+        elif leg.kind == ("PRR", 0):
+            ux, uy = leg.guide
+            along, across = px * ux + py * uy, -px * uy + py * ux
+            out.append(along + leg.mode * np.sqrt(leg.link_length**2 - across**2))
+        else:
+            l1, l2 = leg.proximal_length, leg.distal_length
+            r = np.hypot(px, py)
+            beta = np.arccos((l1**2 + r**2 - l2**2) / (2 * l1 * r))
+            out.append(np.arctan2(py, px) + leg.mode * beta)
+    return np.stack(out, axis=1)
+
+
+def direct(design, q, start, steps=40):
+    """Newton on the closure with a central-difference Jacobian, from ``start`` (N, 3)."""
+    pose = start.copy()
+    for _ in range(steps):
+        residual = closure(design, pose, q)
+        jac = np.empty((len(pose), 3, 3))
+        for k in range(3):
+            h = np.zeros(3)
+            h[k] = 1e-7
+            jac[:, :, k] = (closure(design, pose + h, q) - closure(design, pose - h, q)) / 2e-7
+        step = np.linalg.solve(jac, residual[..., None])[..., 0]
+        pose = pose - step
+        if np.abs(step).max() < 1e-16:
+            break
+    return pose
+
+
+def solve_from_nominal(design, nominal, dq, stages=8):
+    """The actual poses (N, 3) at joints inverse(nominal) + dq, followed from the nominal poses
+    in ``stages`` equal joint steps (the assembly mode reached continuously)."""
+    q0 = inverse(design, nominal)
+    pose = nominal.copy()
+    for fraction in np.linspace(1.0 / stages, 1.0, stages):
+        pose = direct(design, q0 + fraction * dq, pose, steps=20)
+    return pose

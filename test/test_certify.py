@@ -19,6 +19,7 @@ import sys
 import mpmath
 import numpy as np
 import pytest
+import support
 
 from parerr_ros.accuracy import design_from_mapping, load_design, local_max_errors
 from parerr_ros.accuracy.cell_bounds import CellReason, gradient_enclosure
@@ -83,73 +84,6 @@ def length_rpr_design():
     )
 
 
-# ----------------------------------------------------------------- independent kinematics
-
-
-def _closure(design, poses, q):
-    """Closure residuals (N, 3) written from the leg definitions (robots.md, legs' docs)."""
-    x, y, phi = poses[:, 0], poses[:, 1], poses[:, 2]
-    out = []
-    for i, leg in enumerate(design.legs):
-        cx, cy = leg.platform
-        px = x + np.cos(phi) * cx - np.sin(phi) * cy - leg.base[0]
-        py = y + np.sin(phi) * cx + np.cos(phi) * cy - leg.base[1]
-        qi = q[:, i]
-        kind = leg.kind
-        if kind == ("RPR", 0):  # C on the line through A at angle q
-            out.append(px * np.sin(qi) - py * np.cos(qi))
-        elif kind == ("RPR", 1):  # |C - A| = q
-            out.append(np.hypot(px, py) - qi)
-        elif kind == ("PRR", 0):  # |C - (A + q u)| = L
-            ux, uy = leg.guide
-            out.append(np.hypot(px - qi * ux, py - qi * uy) - leg.link_length)
-        else:  # RRR: |C - (A + l1 e(q))| = l2
-            ex, ey = leg.proximal_length * np.cos(qi), leg.proximal_length * np.sin(qi)
-            out.append(np.hypot(px - ex, py - ey) - leg.distal_length)
-    return np.stack(out, axis=1)
-
-
-def _inverse(design, poses):
-    """Joint values (N, 3) in the working modes, from the geometry (no parerr IK)."""
-    x, y, phi = poses[:, 0], poses[:, 1], poses[:, 2]
-    out = []
-    for leg in design.legs:
-        cx, cy = leg.platform
-        px = x + np.cos(phi) * cx - np.sin(phi) * cy - leg.base[0]
-        py = y + np.sin(phi) * cx + np.cos(phi) * cy - leg.base[1]
-        if leg.kind == ("RPR", 0):
-            out.append(np.arctan2(py, px) + (np.pi if leg.mode < 0 else 0.0))
-        elif leg.kind == ("RPR", 1):
-            out.append(np.hypot(px, py))
-        elif leg.kind == ("PRR", 0):
-            ux, uy = leg.guide
-            along, across = px * ux + py * uy, -px * uy + py * ux
-            out.append(along + leg.mode * np.sqrt(leg.link_length**2 - across**2))
-        else:
-            l1, l2 = leg.proximal_length, leg.distal_length
-            r = np.hypot(px, py)
-            beta = np.arccos((l1**2 + r**2 - l2**2) / (2 * l1 * r))
-            out.append(np.arctan2(py, px) + leg.mode * beta)
-    return np.stack(out, axis=1)
-
-
-def _direct(design, q, start, steps=40):
-    """Newton on the closure with a central-difference Jacobian, from ``start`` (N, 3)."""
-    pose = start.copy()
-    for _ in range(steps):
-        residual = _closure(design, pose, q)
-        jac = np.empty((len(pose), 3, 3))
-        for k in range(3):
-            h = np.zeros(3)
-            h[k] = 1e-7
-            jac[:, :, k] = (_closure(design, pose + h, q) - _closure(design, pose - h, q)) / 2e-7
-        step = np.linalg.solve(jac, residual[..., None])[..., 0]
-        pose = pose - step
-        if np.abs(step).max() < 1e-16:
-            break
-    return pose
-
-
 def _sampled_errors(design, region, phi_range, count, rng, per_pose=24):
     """Errors (position, orientation) at random nominal poses of the region and random joint
     vectors of the box (its corners, points on its edges and inside), solved independently;
@@ -176,12 +110,12 @@ def _sampled_errors(design, region, phi_range, count, rng, per_pose=24):
             if j != k:
                 unit[:, 8:16, j] = np.where(mask, signs[:, 8:16, j], unit[:, 8:16, j])
     nominal = np.repeat(poses, per_pose, axis=0)
-    q0 = _inverse(design, nominal)
+    q0 = support.inverse(design, nominal)
     dq = unit.reshape(-1, 3) * eps
     pose = nominal.copy()
     for fraction in np.linspace(0.125, 1.0, 8):
-        pose = _direct(design, q0 + fraction * dq, pose, steps=20)
-    residual = np.abs(_closure(design, pose, q0 + dq)).max(axis=1)
+        pose = support.direct(design, q0 + fraction * dq, pose, steps=20)
+    residual = np.abs(support.closure(design, pose, q0 + dq)).max(axis=1)
     assert residual.max() < 1e-12
     position = np.hypot(pose[:, 0] - nominal[:, 0], pose[:, 1] - nominal[:, 1])
     orientation = np.abs(pose[:, 2] - nominal[:, 2])
@@ -238,10 +172,10 @@ def test_the_lower_bound_is_attained_at_its_pose(certified):
         assert phi_range[0] <= pose[0, 2] <= phi_range[1]
         dq = np.array([attained.joint_errors])
         assert np.all(np.abs(dq) <= np.asarray(design.eps) * (1 + 1e-12))
-        q0 = _inverse(design, pose)
+        q0 = support.inverse(design, pose)
         solved = pose.copy()
         for fraction in np.linspace(0.125, 1.0, 8):
-            solved = _direct(design, q0 + fraction * dq, solved)
+            solved = support.direct(design, q0 + fraction * dq, solved)
         error = (
             np.hypot(*(solved[0, :2] - pose[0, :2]))
             if column == 0

@@ -122,14 +122,16 @@ def test_synthetic_maximum_inside_an_edge(which):
     value = {m: getattr(r, f"max_{which}_error")[0] for m, r in results.items()}
     assert all(r.status[0] == Status.OK for r in results.values())
     assert value["edges"] > value["corners"] * (1 + 1e-4)
-    assert value["auto"] == value["edges"]
+    # auto refines the best samples into the edge's maximum (test_edge_maxima checks it
+    # against a dense scan); the paper's 21 points per edge are close below it
+    assert value["auto"] >= value["edges"]
     assert value["exhaustive"] >= value["edges"] * (1 - 1e-12)
-    # 21 points per edge are close to the continuous maximum.
     assert value["edges"] == pytest.approx(value["exhaustive"], rel=1e-5)
+    assert value["auto"] == pytest.approx(value["exhaustive"], rel=1e-7)
     worst = getattr(results["edges"], f"{which}_worst_joint_errors")[0] / design.eps
     assert np.sum(np.isclose(np.abs(worst), 1.0)) == 2  # two joints at a limit: an edge point
     text = results["auto"].method_description(0)
-    assert f"{which}=edges" in text
+    assert f"{which}=edges_refined" in text
 
 
 def test_auto_uses_corners_where_the_paper_says_corners_suffice(prr):

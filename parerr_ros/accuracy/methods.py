@@ -47,6 +47,7 @@ import numpy as np
 from . import _numpy_backend
 from ._kernel_layout import METHOD_CODES
 from .design import MAX_EDGE_POINTS, METHODS, RobotDesign
+from .edge_maxima import refine_edge_maxima
 from .kernel_build import numba_disabled
 from .results import PoseErrors
 
@@ -178,4 +179,4 @@ def local_max_errors(
     if poses.ndim != 2 or poses.shape[1] != 3:
         raise ValueError(f"poses must have shape (N, 3) (got {poses.shape})")
     chosen = select_backend(method, backend, poses=len(poses), edge_points=edge_points)
-    return chosen.local_max_errors(design, poses, method, edge_points)
+    return refine_edge_maxima(design, chosen.local_max_errors(design, poses, method, edge_points))

@@ -37,8 +37,9 @@ class MethodUsed(IntEnum):
 
     NONE = 0  # no value (status not OK)
     CORNERS = 1
-    EDGES = 2
+    EDGES = 2  # the paper's n points per edge (``edges``)
     EXHAUSTIVE = 3
+    EDGES_REFINED = 4  # ``auto``: the edges' sampled maxima refined to the edge maxima
 
 
 class Reason(IntEnum):

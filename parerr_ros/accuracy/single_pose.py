@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .design import RobotDesign
+from .edge_maxima import refine_edge_maxima
 from .methods import resolve_method, select_backend
 from .results import PoseResult
 
@@ -54,4 +55,6 @@ class SinglePoseEvaluator:
 
     def evaluate(self, x: float, y: float, phi: float) -> PoseResult:
         """Local maximum errors at the nominal pose (x [m], y [m], phi [rad])."""
-        return PoseResult.from_pose_errors(self._evaluate(x, y, phi), 0)
+        return PoseResult.from_pose_errors(
+            refine_edge_maxima(self.design, self._evaluate(x, y, phi)), 0
+        )

@@ -32,6 +32,10 @@ OUTSIDE = 255
 CHUNK_POSES = 200_000
 
 
+#: Methods whose values come from the box edges.
+_FROM_EDGES = (MethodUsed.EDGES, MethodUsed.EDGES_REFINED)
+
+
 @dataclass
 class ErrorMap:
     """Grids of shape (H, W): row r is y = ys[r], column c is x = xs[c]. SI units.
@@ -87,8 +91,8 @@ class ErrorMap:
                 "mean": float(values.mean()) if values.size else None,
             }
         summary["edges_used"] = {
-            "position": int((self.position_method == MethodUsed.EDGES).sum()),
-            "orientation": int((self.orientation_method == MethodUsed.EDGES).sum()),
+            "position": int(np.isin(self.position_method, _FROM_EDGES).sum()),
+            "orientation": int(np.isin(self.orientation_method, _FROM_EDGES).sum()),
         }
         return summary
 
