@@ -64,3 +64,30 @@ def test_publishers_without_gids_at_one_rate_are_told_apart():
     assert _count(SequenceGaps(), merged) == 45
     # Interleaving alone, no loss: nothing counted.
     assert _count(SequenceGaps(), [_info(1 + i // 3) for i in range(900)]) == 0
+
+
+@pytest.mark.parametrize("frame_id", ["", "s", "stage", "ü/ß" * 9])
+def test_stand_ins_are_what_rclpy_deserializes(frame_id):
+    """The bounded stand-ins the pose stream logs for a refused message: well-formed CDR."""
+    from geometry_msgs.msg import Pose2D, PoseStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from parerr_ros.ros import cdr
+
+    original = PoseStamped()
+    original.header.stamp.sec, original.header.stamp.nanosec = -7, 123_456_789
+    original.header.frame_id = frame_id
+    header = cdr.stamp_only_header(serialize_message(original))
+    assert header == cdr.header_bytes(-7, 123_456_789)
+    values = (0.25, -0.5, 1.5, 0.0, 0.6, 0.0, 0.8)
+    decoded = deserialize_message(cdr.encode_pose_stamped(header, values), PoseStamped)
+    assert (decoded.header.stamp.sec, decoded.header.stamp.nanosec) == (-7, 123_456_789)
+    assert decoded.header.frame_id == ""
+    p, q = decoded.pose.position, decoded.pose.orientation
+    assert (p.x, p.y, p.z, q.x, q.y, q.z, q.w) == values
+    with_frame = cdr.header_bytes(1, 2, frame_id)
+    decoded = deserialize_message(cdr.encode_pose_stamped(with_frame, values), PoseStamped)
+    assert decoded.header.frame_id == frame_id and decoded.pose.orientation.w == 0.8
+    decoded = deserialize_message(cdr.encode_pose2d(0.1, -0.2, 3.0), Pose2D)
+    assert (decoded.x, decoded.y, decoded.theta) == (0.1, -0.2, 3.0)
+    assert cdr.stamp_only_header(b"\x00\x01\x00\x00\x01") == cdr.header_bytes(0, 0)

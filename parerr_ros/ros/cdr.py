@@ -22,6 +22,15 @@ _POSE_FIELDS = struct.Struct("<7d")  # position x, y, z; orientation x, y, z, w
 _POSE2D_FIELDS = struct.Struct("<3d")
 _ERROR_VALUES = struct.Struct("<5dB")  # x, y, phi, max position, max orientation; status
 _ERROR_TAIL = struct.Struct("<11d")  # three float64[3], min singularity measure, time
+_STAMP = struct.Struct("<iI")
+
+#: Longest ``header.frame_id`` of a commanded pose accepted [bytes, UTF-8, without the NUL]: a
+#: frame name is a few words; longer is refused as INVALID, so no oversized bytes are echoed
+#: into the reply or the log.
+MAX_FRAME_ID_BYTES = 256
+#: Largest serialized commanded pose accepted [bytes]: a PoseStamped with the longest frame_id
+#: is ~330 bytes, a Pose2D 28.
+MAX_POSE_MESSAGE_BYTES = 4096
 
 
 class CdrError(ValueError):
@@ -62,6 +71,28 @@ def read_pose2d(raw: bytes) -> tuple[float, float, float]:
         return _POSE2D_FIELDS.unpack_from(raw, 4)
     except struct.error as error:
         raise CdrError(f"truncated Pose2D ({len(raw)} bytes)") from error
+
+
+def stamp_only_header(raw: bytes) -> bytes:
+    """The header of a serialized stamped message with its stamp (zero when the bytes are too
+    short to hold one) and an empty frame_id: what is echoed for a message refused unread."""
+    try:
+        sec, nanosec = _STAMP.unpack_from(raw, 4)
+    except struct.error:
+        sec = nanosec = 0
+    return header_bytes(sec, nanosec)
+
+
+def encode_pose_stamped(header: bytes, values: tuple[float, ...]) -> bytes:
+    """A serialized ``geometry_msgs/PoseStamped`` from header bytes (as :func:`header_bytes`
+    makes them) and ``(x, y, z, qx, qy, qz, qw)``."""
+    padding = bytes(_align(len(header), 8) - len(header))
+    return _ENCAPSULATION_LE + header + padding + _POSE_FIELDS.pack(*values)
+
+
+def encode_pose2d(x: float, y: float, theta: float) -> bytes:
+    """A serialized ``geometry_msgs/Pose2D``."""
+    return _ENCAPSULATION_LE + _POSE2D_FIELDS.pack(x, y, theta)
 
 
 def header_bytes(sec: int, nanosec: int, frame_id: str = "") -> bytes:

@@ -12,6 +12,14 @@ sequence number, so a gap is a pose that never reached the node: it is counted (
 vanishing in silence. Every pose that does reach
 the node is answered, so the answers plus the drops account for every commanded pose, and the
 queue (hence the latency) stays bounded by ``qos_depth``.
+
+Bounds: a commanded pose over :data:`.cdr.MAX_POSE_MESSAGE_BYTES` (4 KiB), a ``frame_id`` over
+:data:`.cdr.MAX_FRAME_ID_BYTES` (256 bytes) or bytes that are not the type's CDR are answered
+``STATUS_INVALID`` with the reason, the reply's header keeping the stamp with an empty
+``frame_id``; the log gets a small well-formed stand-in (that stamp, NaN values) instead of the
+bytes, so a hostile publisher can neither grow the log nor make it unreadable. A Pose2D
+``theta`` beyond 2 pi is answered as the angle it is, with a WARN (at most every 10 s): it is
+likely in degrees.
 """
 
 from __future__ import annotations
@@ -36,6 +44,9 @@ RCLError = rclpy_implementation.RCLError
 
 POSE_TYPES = {"PoseStamped": PoseStamped, "Pose2D": Pose2D}
 
+#: What is logged for a PoseStamped refused unread: NaN position, identity orientation.
+STAND_IN = (math.nan, math.nan, math.nan, 0.0, 0.0, 0.0, 1.0)
+
 #: Most poses answered in one executor callback; then timers and services get their turn.
 MAX_BURST = 256
 
@@ -52,6 +63,7 @@ class PoseStream:
         log=None,
     ) -> None:
         self._clock = node.get_clock()
+        self._logger = node.get_logger()
         self._evaluator = evaluator
         self._diagnostics = diagnostics
         self._log = log
@@ -78,7 +90,7 @@ class PoseStream:
 
     def _answer(self, raw: bytes, info: dict) -> None:
         started = time.perf_counter()
-        header, x, y, phi, reason = self._read(raw)
+        header, x, y, phi, reason, logged = self._read(raw)
         result = evaluate_commanded(self._evaluator, x, y, phi, reason)
         reply = cdr.encode_pose_error(header, result, time.perf_counter() - started)
         try:
@@ -92,7 +104,7 @@ class PoseStream:
             now_ns = time.time_ns()
             received_ns = info.get("received_timestamp") or now_ns
             log.write_serialized(
-                self._pose_topic, raw, received_ns, info.get("source_timestamp") or received_ns
+                self._pose_topic, logged, received_ns, info.get("source_timestamp") or received_ns
             )
             log.write_serialized(self._error_topic, reply, now_ns, now_ns)
         self._diagnostics.update(result)
@@ -100,19 +112,48 @@ class PoseStream:
         if missing:
             self._diagnostics.add_dropped(missing)
 
-    def _read(self, raw: bytes) -> tuple[bytes, float, float, float, str]:
-        """Header bytes, x, y, phi and why the pose is unusable ("" when it is usable)."""
+    def _read(self, raw: bytes) -> tuple[bytes, float, float, float, str, bytes]:
+        """Header bytes, x, y, phi, why the pose is unusable ("" when it is usable) and the
+        bytes to log: the message itself, or for one refused unread (oversized, malformed) a
+        small well-formed stand-in with its stamp and NaN values, so that the log stays small
+        and every logged message stays readable."""
+        if len(raw) > cdr.MAX_POSE_MESSAGE_BYTES:
+            return self._refused(
+                raw,
+                f"commanded pose message is {len(raw)} bytes, more than the "
+                f"{cdr.MAX_POSE_MESSAGE_BYTES} accepted",
+            )
         try:
             if self._stamped:
                 header, (x, y, _, qx, qy, qz, qw) = cdr.read_pose_stamped(raw)
+                frame_id_bytes = len(header) - 13  # stamp, length, the NUL
+                if frame_id_bytes > cdr.MAX_FRAME_ID_BYTES:
+                    return self._refused(
+                        raw,
+                        f"header.frame_id is {frame_id_bytes} bytes, more than the "
+                        f"{cdr.MAX_FRAME_ID_BYTES} accepted",
+                    )
                 phi, reason = yaw_from_quaternion(qx, qy, qz, qw)
-                return header, x, y, phi, reason
+                return header, x, y, phi, reason, raw
             x, y, phi = cdr.read_pose2d(raw)
         except cdr.CdrError as error:
-            x = y = phi = math.nan
-            reason = f"malformed commanded pose: {error}"
-        else:
-            reason = ""
+            return self._refused(raw, f"malformed commanded pose: {error}")
+        if abs(phi) > 2.0 * math.pi:  # answered as the angle it is, but likely degrees
+            self._logger.warning(
+                f"Pose2D theta = {phi:.6g} rad is beyond 2 pi: theta is in radians "
+                "(answered as that angle; this warning repeats at most every 10 s)",
+                throttle_duration_sec=10.0,
+            )
+        return self._receive_time_header(), x, y, phi, "", raw
+
+    def _refused(self, raw: bytes, reason: str) -> tuple[bytes, float, float, float, str, bytes]:
+        nan = math.nan
+        if self._stamped:
+            header = cdr.stamp_only_header(raw)
+            return header, nan, nan, nan, reason, cdr.encode_pose_stamped(header, STAND_IN)
+        return self._receive_time_header(), nan, nan, nan, reason, cdr.encode_pose2d(nan, nan, nan)
+
+    def _receive_time_header(self) -> bytes:
         # Pose2D has no header: the reply is stamped with the receive time.
         sec, nanosec = divmod(self._clock.now().nanoseconds, 1_000_000_000)
-        return cdr.header_bytes(sec, nanosec), x, y, phi, reason
+        return cdr.header_bytes(sec, nanosec)
