@@ -21,7 +21,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 RATIO_TARGET = 60.0
 GAP = 0.01
