@@ -108,3 +108,41 @@ def test_pose2d_theta_beyond_two_pi_is_answered_and_warned(tmp_path):
     assert [answer.status for answer in answers] == [PoseError.STATUS_OK] * 2, answers
     warnings = [line for line in stderr.splitlines() if "theta" in line]
     assert len(warnings) == 1 and "6.78319 rad is beyond 2 pi" in warnings[0], stderr
+
+
+def test_diagnostics_go_idle_at_ok_when_the_stream_stops(tmp_path, client):
+    """One pose above the position limit (WARN), then nothing: within a few periods
+    /diagnostics says OK "idle" with the last figures and the cumulative counts."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    statuses = []
+    client.node.create_subscription(
+        DiagnosticArray, "/diagnostics", lambda array: statuses.extend(array.status), 10
+    )
+    params = write_params(
+        tmp_path / "p.yaml",
+        robot="paper-3prr",
+        diagnostics_period=0.2,
+        position_error_limit=1e-9,
+    )
+    process = start_node(params)
+    try:
+        client.wait_connected(process)
+        client.publisher.publish(pose_stamped(0.0, 0.0, 0.0, stamp_ns=1))
+        wait_until(lambda: 1 in client.received, what="the answer")
+        wait_until(lambda: any(s.level == b"\x01" for s in statuses), what="WARN status")
+        first_warn = next(i for i, s in enumerate(statuses) if s.level == b"\x01")
+        wait_until(lambda: "idle" in statuses[-1].message, timeout=10, what="idle status")
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+    idle = statuses[-1]
+    values = {value.key: value.value for value in idle.values}
+    assert idle.level == b"\x00"
+    assert values["poses warn"] == "1" and values["counted since"].startswith("node start")
+    shown = float(values["last max position error [m]"])  # 6 significant digits
+    assert shown == pytest.approx(client.received[1].max_position_error, rel=1e-5)
+    # Idle came after two quiet periods: two WARN reports (the pose's period, and the next one,
+    # which repeats the last pose's level), then OK.
+    after = [s.level for s in statuses[first_warn:]]
+    assert after[:2] == [b"\x01"] * 2 and set(after[2:]) == {b"\x00"}, after

@@ -1,9 +1,17 @@
-"""What the node reports on ``/diagnostics``: worst level per period, counts, last errors."""
+"""What the node reports on ``/diagnostics``: worst level per period, counts, last errors.
+
+The counts (``poses ok / warn / error``, ``poses dropped``, ``log messages dropped``) are
+cumulative since the node started (the ``counted since`` value says when); the level and the
+message are the period's. When no pose (and no drop) has come for two periods, the status is
+OK, ``idle: no pose to answer for at least N s``, with the last figures still shown: an alarm
+does not stick to a stream that has stopped. A failed log stays ERROR.
+"""
 
 from __future__ import annotations
 
 import math
 import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
@@ -12,6 +20,9 @@ from parerr_msgs.msg import PoseError
 from .parameters import NodeSettings
 
 LEVEL_NAMES = ("ok", "warn", "error")
+
+#: Publications without a pose or a drop after which the status says idle (OK).
+IDLE_PERIODS = 2
 
 
 class DiagnosticsState:
@@ -34,6 +45,9 @@ class DiagnosticsState:
         self.log_problem = ""
         self.log_dropped = 0  # log messages the writer could not keep (set by the node)
         self.last = None
+        self._started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        self._seen_at_last_report = 0  # poses answered + dropped at the last publication
+        self._quiet_periods = 0  # publications since the last pose or drop
 
     def update(self, result) -> None:
         """Fold one pose's result (a ``PoseResult`` or ``PoseError``) into the period."""
@@ -64,6 +78,13 @@ class DiagnosticsState:
             new_drops = self.dropped - self._dropped_reported
             if new_drops and level < 1:
                 level, message = 1, f"{new_drops} commanded poses dropped (node overloaded)"
+            seen = sum(self.counts.values()) + self.dropped
+            quiet = seen == self._seen_at_last_report
+            self._quiet_periods = self._quiet_periods + 1 if quiet else 0
+            self._seen_at_last_report = seen
+            if self._quiet_periods >= IDLE_PERIODS and self.last is not None:
+                idle_s = self._quiet_periods * self._settings.diagnostics_period
+                level, message = 0, f"idle: no pose to answer for at least {idle_s:.3g} s"
             if self.log_problem:
                 level, message = 2, self.log_problem
             status.level = bytes([level])
@@ -71,6 +92,7 @@ class DiagnosticsState:
             values = [KeyValue(key=f"poses {k}", value=str(v)) for k, v in self.counts.items()]
             values.append(KeyValue(key="poses dropped", value=str(self.dropped)))
             values.append(KeyValue(key="log messages dropped", value=str(self.log_dropped)))
+            values.append(KeyValue(key="counted since", value=f"node start {self._started}"))
             if self.last is not None:
                 values += [
                     KeyValue(
