@@ -139,7 +139,7 @@ def test_diagnostics_go_idle_at_ok_when_the_stream_stops(tmp_path, client):
     idle = statuses[-1]
     values = {value.key: value.value for value in idle.values}
     assert idle.level == b"\x00"
-    assert values["poses warn"] == "1" and values["counted since"].startswith("node start")
+    assert values["poses warn"] == "1" and float(values["counted since node start [s]"]) > 0.4
     shown = float(values["last max position error [m]"])  # 6 significant digits
     assert shown == pytest.approx(client.received[1].max_position_error, rel=1e-5)
     # Idle came after two quiet periods: two WARN reports (the pose's period, and the next one,

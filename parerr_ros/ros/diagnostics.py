@@ -1,10 +1,10 @@
 """What the node reports on ``/diagnostics``: worst level per period, counts, last errors.
 
 The counts (``poses ok / warn / error``, ``poses dropped``, ``log messages dropped``) are
-cumulative since the node started (the ``counted since`` value says when); the level and the
-message are the period's. When no pose (and no drop) has come for two periods, the status is
-OK, ``idle: no pose to answer for at least N s``, with the last figures still shown: an alarm
-does not stick to a stream that has stopped. A failed log stays ERROR.
+cumulative since the node started (``counted since node start [s]`` says over how long); the
+level and the message are the period's. When no pose (and no drop) has come for two periods,
+the status is OK, ``idle: no pose to answer for at least N s``, with the last figures still
+shown: an alarm does not stick to a stream that has stopped. A failed log stays ERROR.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class DiagnosticsState:
         self.log_problem = ""
         self.log_dropped = 0  # log messages the writer could not keep (set by the node)
         self.last = None
-        self._started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        self._started = time.monotonic()
         self._seen_at_last_report = 0  # poses answered + dropped at the last publication
         self._quiet_periods = 0  # publications since the last pose or drop
 
@@ -92,7 +92,8 @@ class DiagnosticsState:
             values = [KeyValue(key=f"poses {k}", value=str(v)) for k, v in self.counts.items()]
             values.append(KeyValue(key="poses dropped", value=str(self.dropped)))
             values.append(KeyValue(key="log messages dropped", value=str(self.log_dropped)))
-            values.append(KeyValue(key="counted since", value=f"node start {self._started}"))
+            counted_for = f"{time.monotonic() - self._started:.3f}"
+            values.append(KeyValue(key="counted since node start [s]", value=counted_for))
             if self.last is not None:
                 values += [
                     KeyValue(
