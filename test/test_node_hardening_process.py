@@ -197,3 +197,24 @@ def test_help_prints_every_parameter_with_its_default_and_exits_0():
     for name, (default, _) in PARAMETERS.items():
         assert f"  {name} ({default!r}" in done.stdout, name
     assert "[m]" in done.stdout and "[rad]" in done.stdout and "range" in done.stdout
+
+
+def test_design_unit_warnings_are_logged_at_start_up_and_the_node_runs(tmp_path):
+    """A design whose orientations look like degrees (10 > 2 pi): one WARN line naming the
+    field, and the node starts on it."""
+    source = Path(__file__).parent / "data" / "synthetic_edge_ori.yaml"
+    lines = source.read_text().splitlines()
+    at = lines.index("orientations:")
+    design = tmp_path / "degrees.yaml"
+    design.write_text("\n".join([*lines[: at + 1], "- 0.0", "- 10.0"]) + "\n")
+    process = _node("--ros-args", "-p", f"robot:={design}")
+    seen = []
+    for line in process.stderr:
+        seen.append(line)
+        if "PoseStamped on" in line:
+            break
+    process.send_signal(signal.SIGINT)
+    process.communicate(timeout=30)
+    warned = [line for line in seen if "WARN" in line and "orientations" in line]
+    assert len(warned) == 1 and "robot:" in warned[0], "".join(seen)
+    assert "PoseStamped on" in seen[-1], "".join(seen)

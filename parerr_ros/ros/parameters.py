@@ -10,13 +10,21 @@ design file) is checked here, and every problem is reported in one :class:`Confi
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 
-from ..accuracy import MAX_EDGE_POINTS, DesignError, RobotDesign, load_design, resolve_method
+from ..accuracy import (
+    MAX_EDGE_POINTS,
+    DesignError,
+    DesignWarning,
+    RobotDesign,
+    load_design,
+    resolve_method,
+)
 
 #: The node's name: the key of its entry in a params file (``parerr:``).
 NODE_NAME = "parerr"
@@ -165,7 +173,9 @@ def read_settings(node: Node) -> NodeSettings:
     elif len(set(names)) != 3:
         problems.append(f"joint_names: must be three different names (got {names!r})")
     try:
-        values["design"] = design = load_design(values["robot"])
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", DesignWarning)
+            values["design"] = design = load_design(values["robot"])
     except DesignError as error:
         problems.append(f"robot: {error}")
     else:
@@ -175,6 +185,16 @@ def read_settings(node: Node) -> NodeSettings:
             )
         except ValueError as error:
             problems.append(f"method/edge_points: {error}")
+        for caught_warning in caught:  # implausible units: logged, the node starts
+            if issubclass(caught_warning.category, DesignWarning):
+                node.get_logger().warning(f"robot: {caught_warning.message}")
+            else:
+                warnings.warn_explicit(
+                    caught_warning.message,
+                    caught_warning.category,
+                    caught_warning.filename,
+                    caught_warning.lineno,
+                )
     if problems:
         raise ConfigError("; ".join(problems))
     return NodeSettings(**values)
