@@ -218,3 +218,22 @@ def test_design_unit_warnings_are_logged_at_start_up_and_the_node_runs(tmp_path)
     warned = [line for line in seen if "WARN" in line and "orientations" in line]
     assert len(warned) == 1 and "robot:" in warned[0], "".join(seen)
     assert "PoseStamped on" in seen[-1], "".join(seen)
+
+
+@pytest.mark.parametrize(
+    ("pose_topic", "pose_type"), [("stage/commanded", "PoseStamped"), ("/cell/cmd", "Pose2D")]
+)
+def test_demo_publishes_on_the_params_files_pose_topic(tmp_path, pose_topic, pose_type):
+    params = write_params(
+        tmp_path / "remapped.yaml", robot="paper-3prr", pose_topic=pose_topic, pose_type=pose_type
+    )
+    log = tmp_path / "demo.mcap"
+    command = [str(NODE.parent / "parerr"), "demo", "--params", str(params), "--log", str(log)]
+    done = subprocess.run(
+        [*command, "--map-resolution", "0.02"],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "6 PoseError messages for 6 commanded poses" in done.stdout, done.stdout

@@ -151,7 +151,7 @@ def check_command_line(argv: list[str]) -> tuple[int | None, list[str]]:
         except YamlBoundsError as error:
             return 2, [f"parerr_node: params file {error}"]
         try:
-            matching = _entries_for_node(document, line.node_name, line.namespace)
+            matching = entries_for_node(document, line.node_name, line.namespace)
         except ArgumentError as error:
             return 2, [f"parerr_node: params file {path}: {error}"]
         if not matching:
@@ -204,7 +204,7 @@ def _fqn(line: CommandLine) -> str:
     return line.namespace.rstrip("/") + "/" + line.node_name
 
 
-def _entries_for_node(document, node_name: str, namespace: str) -> list[tuple[str, dict]]:
+def entries_for_node(document, node_name: str, namespace: str) -> list[tuple[str, dict]]:
     """The ``(key, flat parameters)`` of the params file's entries that apply to the node."""
     if not isinstance(document, dict):
         raise ArgumentError("must be a mapping of node names to ros__parameters")
