@@ -1,6 +1,6 @@
 """Bounds on the live pose topic (issue 24, item 5): an oversized frame_id or message is
 answered INVALID with an emptied frame_id and logged as a small well-formed stand-in; Pose2D
-theta beyond 2 pi is answered and warned about."""
+theta beyond 2 pi is answered and warned about, beyond 1e6 rad refused."""
 
 from __future__ import annotations
 
@@ -95,7 +95,7 @@ def test_pose2d_theta_beyond_two_pi_is_answered_and_warned(tmp_path):
             what="the node's subscription",
         )
         wait_until(lambda: deadline_spin() or node.count_publishers("/parerr/pose_error") > 0)
-        for theta in (5.0, 2 * math.pi + 0.5):
+        for theta in (5.0, 2 * math.pi + 0.5, 1e308):
             publisher.publish(Pose2D(x=0.0, y=0.0, theta=theta))
             count = len(answers)
             wait_until(lambda count=count: deadline_spin() or len(answers) > count)
@@ -105,9 +105,11 @@ def test_pose2d_theta_beyond_two_pi_is_answered_and_warned(tmp_path):
         rclpy.shutdown(context=context)
         code, stderr = stop(process)
     assert code == 0, stderr
-    assert [answer.status for answer in answers] == [PoseError.STATUS_OK] * 2, answers
+    ok, invalid = PoseError.STATUS_OK, PoseError.STATUS_INVALID
+    assert [answer.status for answer in answers] == [ok, ok, invalid], answers
+    assert "1e+308 rad is beyond 1e+06 rad: not an angle" in answers[2].status_detail
     warnings = [line for line in stderr.splitlines() if "theta" in line]
-    assert len(warnings) == 1 and "6.78319 rad is beyond 2 pi" in warnings[0], stderr
+    assert len(warnings) == 1 and "theta = 6.78319 rad is beyond 2 pi" in warnings[0], stderr
 
 
 def test_diagnostics_go_idle_at_ok_when_the_stream_stops(tmp_path, client):

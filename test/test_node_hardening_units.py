@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import random
 
 import pytest
@@ -91,3 +92,15 @@ def test_stand_ins_are_what_rclpy_deserializes(frame_id):
     decoded = deserialize_message(cdr.encode_pose2d(0.1, -0.2, 3.0), Pose2D)
     assert (decoded.x, decoded.y, decoded.theta) == (0.1, -0.2, 3.0)
     assert cdr.stamp_only_header(b"\x00\x01\x00\x00\x01") == cdr.header_bytes(0, 0)
+
+
+def test_angle_problems_refuse_non_angles_and_warn_beyond_two_pi():
+    from parerr_ros.ros.conversions import angle_problems
+
+    assert angle_problems("phi", 3.0) == ("", "")
+    assert angle_problems("phi", -2 * math.pi) == ("", "")  # a whole turn is plausible
+    refusal, warning = angle_problems("phi", 30.0)
+    assert refusal == "" and "phi = 30 rad is beyond 2 pi" in warning and "0.523599 rad" in warning
+    for value in (1e308, -2e6, math.inf, math.nan):
+        refusal, warning = angle_problems("phi", value)
+        assert refusal.startswith("phi") and warning == "", value

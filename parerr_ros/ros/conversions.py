@@ -20,6 +20,12 @@ from parerr_msgs.srv import ComputeErrorMap
 from ..accuracy import MethodUsed, PoseResult, SinglePoseEvaluator, Status
 from ..maps import ErrorMap
 
+#: Largest angle [rad] taken from a request or a Pose2D: beyond, a float64 has less than
+#: 1.2e-10 rad of resolution left (ulp(1e6) = 1.16e-10), so the value cannot be an angle meant.
+MAX_ANGLE = 1e6
+#: An angle [rad] beyond this is answered, with a warning: likely degrees.
+PLAUSIBLE_ANGLE = 2.0 * math.pi
+
 #: Largest deviation of a commanded quaternion from a pure rotation about z that is accepted.
 QUATERNION_TOLERANCE = 1e-6
 
@@ -39,6 +45,23 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> tuple[float, 
     if math.hypot(x, y) / norm > QUATERNION_TOLERANCE:
         return math.nan, "orientation quaternion is not a rotation about z (platform tilted)"
     return wrap_angle(2.0 * math.atan2(z, w)), ""
+
+
+def angle_problems(name: str, angle: float) -> tuple[str, str]:
+    """``(refusal, warning)`` for an angle [rad] from a request or a message ("" when none):
+    refused when not finite or beyond :data:`MAX_ANGLE`, warned beyond 2 pi (likely degrees,
+    still answered)."""
+    if not math.isfinite(angle):
+        return f"{name} must be finite (got {angle})", ""
+    if abs(angle) > MAX_ANGLE:
+        return f"{name} = {angle:.6g} rad is beyond {MAX_ANGLE:.0e} rad: not an angle", ""
+    if abs(angle) > PLAUSIBLE_ANGLE:
+        degrees_meant = math.radians(angle)
+        return "", (
+            f"{name} = {angle:.6g} rad is beyond 2 pi: angles are in radians "
+            f"({angle:.6g} degrees would be {degrees_meant:.6g} rad)"
+        )
+    return "", ""
 
 
 def wrap_angle(angle: float) -> float:

@@ -19,7 +19,7 @@ Bounds: a commanded pose over :data:`.cdr.MAX_POSE_MESSAGE_BYTES` (4 KiB), a ``f
 ``frame_id``; the log gets a small well-formed stand-in (that stamp, NaN values) instead of the
 bytes, so a hostile publisher can neither grow the log nor make it unreadable. A Pose2D
 ``theta`` beyond 2 pi is answered as the angle it is, with a WARN (at most every 10 s): it is
-likely in degrees.
+likely in degrees; beyond :data:`.conversions.MAX_ANGLE` (or not finite) it is INVALID.
 """
 
 from __future__ import annotations
@@ -35,7 +35,12 @@ from parerr_msgs.msg import PoseError
 
 from ..accuracy import SinglePoseEvaluator
 from . import cdr
-from .conversions import evaluate_commanded, yaw_from_quaternion
+from .conversions import (
+    PLAUSIBLE_ANGLE,
+    angle_problems,
+    evaluate_commanded,
+    yaw_from_quaternion,
+)
 from .diagnostics import DiagnosticsState
 from .parameters import NodeSettings
 from .raw_stream import SequenceGaps, answer_queued
@@ -138,13 +143,16 @@ class PoseStream:
             x, y, phi = cdr.read_pose2d(raw)
         except cdr.CdrError as error:
             return self._refused(raw, f"malformed commanded pose: {error}")
-        if abs(phi) > 2.0 * math.pi:  # answered as the angle it is, but likely degrees
+        header = self._receive_time_header()
+        if abs(phi) > PLAUSIBLE_ANGLE:  # rare: the check costs nothing for the others
+            refusal, warning = angle_problems("Pose2D theta", phi)
+            if refusal:
+                return header, x, y, math.nan, refusal, raw
             self._logger.warning(
-                f"Pose2D theta = {phi:.6g} rad is beyond 2 pi: theta is in radians "
-                "(answered as that angle; this warning repeats at most every 10 s)",
+                f"{warning}; answered as that angle (this warning repeats at most every 10 s)",
                 throttle_duration_sec=10.0,
             )
-        return self._receive_time_header(), x, y, phi, "", raw
+        return header, x, y, phi, "", raw
 
     def _refused(self, raw: bytes, reason: str) -> tuple[bytes, float, float, float, str, bytes]:
         nan = math.nan
