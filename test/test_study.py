@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from parerr_ros.accuracy import (
+    MethodUsed,
     Status,
     builtin_robots,
     design_from_mapping,
@@ -452,3 +453,147 @@ def test_fixed_window_keeps_the_joint_limits():
     row = score_mapping(candidate, ScoringSettings((PHI10,), 0.005, "corners"))
     # The paper's window: the 62 nodes its legs cannot reach, plus those its joints leave.
     assert row["n_unreachable"] >= 62
+
+
+def rpr_spec(**extra):
+    """paper-3rpr over its own disk at 0 and 10 deg: auto's edges hold its worst position
+    error (method edges_refined at the worst node), so the corners-first shortcut must
+    recompute it."""
+    return study_from_mapping(
+        {
+            "name": "rpr",
+            "base": "paper-3rpr",
+            "workspace": {"step": 0.01},
+            "parameters": [{"path": "eps", "values": [2.0e-4, 5.0e-4]}],
+            "search": {"strategy": "grid"},
+            **extra,
+        }
+    )
+
+
+def direct_metrics(design, poses, orientations: int) -> dict:
+    """The row's error metrics written from one auto pass over every node, by hand."""
+    result = local_max_errors(design, poses, "auto", backend="compiled")
+    ok = result.status == Status.OK
+    per = len(poses) // orientations
+    position = np.where(ok, result.max_position_error, -np.inf)
+    orientation = np.where(ok, result.max_orientation_error, -np.inf)
+    metrics = {
+        "worst_position_error": position.max(),
+        "worst_orientation_error": orientation.max(),
+        "p95_position_error": np.percentile(result.max_position_error[ok], 95.0),
+        "min_singularity_measure": np.nanmin(np.abs(result.min_type2_measure)),
+        "n_ok": int(ok.sum()),
+    }
+    for k in range(orientations):
+        metrics[f"worst_position_error_o{k}"] = position[k * per : (k + 1) * per].max()
+        metrics[f"worst_orientation_error_o{k}"] = orientation[k * per : (k + 1) * per].max()
+    edges = ok & (result.position_method >= MethodUsed.EDGES)
+    return metrics, int(np.argmax(position)) in np.flatnonzero(edges)
+
+
+@pytest.mark.parametrize("edge_excess", [None, 0.0])
+def test_corners_first_scores_equal_auto_on_every_node(monkeypatch, edge_excess):
+    """Every error metric of a row equals the one auto pass gives, to the last bit, where
+    auto's edges hold the worst position error; also with no edge excess allowed (the
+    design then falls back to auto on every node)."""
+    from parerr_ros.accuracy import compiled_available
+    from parerr_ros.studies import scoring
+    from parerr_ros.studies.params import candidate_mapping
+
+    if not compiled_available():
+        pytest.skip("the shortcut runs with the compiled kernel only")
+    if edge_excess is not None:
+        monkeypatch.setattr(scoring, "EDGE_EXCESS", edge_excess)
+    spec = rpr_spec()
+    settings = ScoringSettings(spec.orientations, spec.step, spec.method)
+    for eps in (2.0e-4, 5.0e-4):
+        mapping = candidate_mapping(spec, {"eps": eps})
+        row = scoring.score_mapping(mapping, settings)
+        design = design_from_mapping(mapping)
+        poses = scoring.required_poses(design, settings)
+        expected, worst_on_edge = direct_metrics(design, poses, 2)
+        assert worst_on_edge  # else this test could not fail
+        for name, value in expected.items():
+            assert row[name] == value, name
+
+
+def test_decisive_nodes_are_few():
+    """The shortcut analyses with auto only a small share of the nodes (it would be no
+    faster otherwise); every order statistic's node is among them."""
+    from parerr_ros.accuracy import compiled_available
+    from parerr_ros.studies import scoring
+    from parerr_ros.studies.params import candidate_mapping
+
+    if not compiled_available():
+        pytest.skip("the shortcut runs with the compiled kernel only")
+    spec = rpr_spec()
+    settings = ScoringSettings(spec.orientations, spec.step, spec.method)
+    design = design_from_mapping(candidate_mapping(spec, {"eps": 2.0e-4}))
+    poses = scoring.required_poses(design, settings)
+    blocks = [slice(0, len(poses) // 2), slice(len(poses) // 2, len(poses))]
+    corners = local_max_errors(design, poses, "corners", backend="compiled")
+    values = scoring._values_of(corners)
+    nodes = scoring.decisive_nodes(values, blocks)
+    assert 0 < nodes.size < 0.2 * len(poses)
+    full = local_max_errors(design, poses, "auto", backend="compiled")
+    ok = np.flatnonzero(full.status == Status.OK)
+    order = ok[np.argsort(full.max_position_error[ok], kind="stable")]
+    for rank in (*scoring.percentile_ranks(ok.size), ok.size - 1):
+        assert order[rank] in nodes
+
+
+def test_certified_objective_is_a_direct_certify_call(client, tmp_path):
+    """certified_worst_position_error: the row holds what certify() gives for the design over
+    the required workspace and orientation range, with its gap and budget from the spec, and
+    bounds the grid's worst node from above."""
+    from parerr_ros.maps.certify import certify
+    from parerr_ros.studies.params import candidate_mapping
+
+    spec = study_from_mapping(
+        {
+            "name": "certified",
+            "base": "paper-3prr",
+            "workspace": {
+                "region": {"type": "disk", "radius": 0.03},
+                "orientations": [0.0, 0.05],
+                "step": 0.01,
+            },
+            "joints": {"max_stroke": 0.76},
+            "parameters": [
+                {"path": "legs[*].link_length", "values": [0.40, 0.43, 0.46], "name": "link"}
+            ],
+            "objective": "certified_worst_position_error",
+            "certify": {"gap": 0.05, "max_seconds": 60},
+            "search": {"strategy": "grid", "include_base": False},
+        }
+    )
+    assert (spec.certify_gap, spec.certify_seconds) == (0.05, 60)
+    summary = run_study(spec, tmp_path, client)
+    rows = pq.read_table(tmp_path / "results.parquet").to_pylist()
+    assert len(rows) == 3 and all(row["status"] == "ok" for row in rows)
+    for row in rows:
+        design = design_from_mapping(candidate_mapping(spec, {"link": row["link"]}))
+        bound = certify(design, design.workspace, (0.0, 0.05), gap=0.05, max_seconds=60)
+        assert row["certified_worst_position_error"] == bound.position_upper
+        assert row["certified_position_lower"] == bound.position_lower.value
+        assert row["certified_reached"] == bound.reached
+        assert row["certified_flagged_fraction"] == bound.flagged_fraction
+        assert row["certified_worst_position_error"] >= row["worst_position_error"] > 0
+    best = min(rows, key=lambda row: row["certified_worst_position_error"])
+    assert summary["best"]["design_id"] == best["design_id"]
+    assert summary["best"]["certified_reached"] == best["certified_reached"]
+
+
+def test_certify_settings_are_checked():
+    mapping = tiny_mapping()
+    mapping["certify"] = {"gap": 0.05}
+    with pytest.raises(StudyError) as error:
+        study_from_mapping(mapping)
+    assert "certify: only with objective: certified_worst_position_error" in str(error.value)
+    mapping["objective"] = "certified_worst_position_error"
+    mapping["certify"] = {"gap": -1, "budget": 3}
+    with pytest.raises(StudyError) as error:
+        study_from_mapping(mapping)
+    text = str(error.value)
+    assert "certify.gap" in text and "certify.budget: unknown field" in text

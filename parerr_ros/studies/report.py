@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 from .params import candidate_mapping, place_window
-from .scoring import metric_names
+from .scoring import CERTIFIED_BOOL, CERTIFIED_FLOATS, metric_names
 
 
 def best_row(rows: list[dict], objective: str) -> dict | None:
@@ -65,7 +65,9 @@ def row_summary(spec, row: dict | None) -> dict | None:
     if row is None:
         return None
     names = metric_names(len(spec.orientations))  # every objective column (SI units)
-    return {
+    if spec.certified:
+        names += list(CERTIFIED_FLOATS)
+    summary = {
         "design_id": row["design_id"],
         "parameters": {label: row[label] for label in spec.labels},
         "objectives": {name: _number(row[name]) for name in names},
@@ -73,6 +75,9 @@ def row_summary(spec, row: dict | None) -> dict | None:
         "status": row["status"],
         "reason": row["reason"],
     }
+    if spec.certified:
+        summary["certified_reached"] = bool(row[CERTIFIED_BOOL])
+    return summary
 
 
 def _number(value) -> float | None:

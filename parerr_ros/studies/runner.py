@@ -3,6 +3,12 @@
 Dask does all the scheduling: a :class:`~distributed.LocalCluster` (one single-threaded
 worker process per core) by default, or an existing cluster by scheduler address. A task is a
 batch of designs (:func:`.scoring.score_batch`); rows are stored as each task finishes.
+
+A call may ask for its designs to be spread over the cluster (``batch_size`` =
+:data:`SPREAD`, what the optimizer does with each generation): then each worker thread gets
+about :data:`TASKS_PER_THREAD` tasks of several designs, so a generation costs a handful of
+task round trips and Parquet parts instead of one per design, and a slow design (one with many
+nodes out of reach) still leaves the other threads work to take.
 """
 
 from __future__ import annotations
@@ -18,6 +24,11 @@ from collections.abc import Callable, Iterator
 from .params import candidate_mapping, design_id
 from .scoring import ScoringSettings, judge, score_batch
 from .table import ResultsTable
+
+#: ``batch_size`` that spreads a call's designs over the cluster's worker threads.
+SPREAD = 0
+#: Tasks per worker thread when a call is spread (load balance against round trips).
+TASKS_PER_THREAD = 3
 
 
 @contextlib.contextmanager
@@ -105,6 +116,20 @@ class Progress:
             sys.stderr.write("\n")
 
 
+def scoring_settings(spec) -> ScoringSettings:
+    """What every candidate of ``spec`` is scored on (certified bound when it is the
+    objective)."""
+    return ScoringSettings(
+        orientations=spec.orientations,
+        step=spec.step,
+        method=spec.method,
+        edge_points=spec.edge_points,
+        certify=spec.objective == "certified_worst_position_error",
+        certify_gap=spec.certify_gap,
+        certify_seconds=spec.certify_seconds,
+    )
+
+
 class StudyRunner:
     """Evaluates candidate designs of one study, skipping those already in the table.
 
@@ -128,12 +153,7 @@ class StudyRunner:
         self.progress = progress
         self.on_rows = on_rows
         self.study_hash = spec.study_hash()
-        self.settings = ScoringSettings(
-            orientations=spec.orientations,
-            step=spec.step,
-            method=spec.method,
-            edge_points=spec.edge_points,
-        )
+        self.settings = scoring_settings(spec)
         self.evaluated = 0
         self.skipped = 0
         self._stored_before = set(table.rows)
@@ -152,7 +172,7 @@ class StudyRunner:
             KeyboardInterrupt: after cancelling the outstanding tasks; every finished row is
                 already in the table.
         """
-        batch_size = batch_size or self.spec.batch_size
+        batch_size = self.spec.batch_size if batch_size is None else batch_size
         canonical = [{k: float(f"{v:.12g}") for k, v in values.items()} for values in value_sets]
         ids = [design_id(self.study_hash, values) for values in canonical]
         todo: dict[str, dict] = {}
@@ -163,8 +183,18 @@ class StudyRunner:
             elif identifier not in self.table:
                 todo[identifier] = values
         if todo:
+            if batch_size == SPREAD:
+                batch_size = self.spread_batch(len(todo))
             self._run(list(todo.items()), batch_size)
         return [self.table.rows[identifier] for identifier in ids]
+
+    def spread_batch(self, count: int) -> int:
+        """Designs per task that give each worker thread about TASKS_PER_THREAD tasks."""
+        try:
+            threads = sum(self.client.nthreads().values())
+        except Exception:  # noqa: BLE001 - a client without the query: one design per task
+            return 1
+        return max(1, -(-count // (TASKS_PER_THREAD * max(1, threads))))
 
     def _run(self, items: list[tuple[str, dict]], batch_size: int) -> None:
         from distributed import as_completed

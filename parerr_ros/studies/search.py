@@ -96,12 +96,18 @@ def objective_value(row: dict, objective: str, constraints) -> float:
     return PENALTY * (1.0 + min(violation, 1.0))
 
 
+#: ``batch_size`` asking the runner to spread a call's designs over the cluster's threads
+#: (:data:`.runner.SPREAD`; not imported, so this module stays Dask-free).
+SPREAD = 0
+
+
 class DaskMap:
     """The ``workers=`` map-like callable for differential evolution.
 
     Each call gets one generation: all its candidates go to :meth:`StudyRunner.evaluate` at
-    once (one design per Dask task, so they run in parallel and are stored as they finish);
-    then ``func`` is applied to each candidate, reading the stored row.
+    once, spread over the cluster (a few tasks per worker thread, several designs each, so
+    they run in parallel and are stored as each task finishes); then ``func`` is applied to
+    each candidate, reading the stored row.
     """
 
     def __init__(self, evaluate: Evaluate, decode: Callable[[np.ndarray], dict]) -> None:
@@ -110,7 +116,7 @@ class DaskMap:
 
     def __call__(self, func, iterable) -> list[float]:
         points = [np.asarray(x) for x in iterable]
-        self.evaluate([self.decode(x) for x in points], 1)
+        self.evaluate([self.decode(x) for x in points], SPREAD)
         return [func(x) for x in points]
 
 

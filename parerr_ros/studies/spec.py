@@ -28,7 +28,12 @@ YAML layout (``config/studies/paper_3prr.yaml`` is a full example)::
       - path: legs[*].link_length   # any field path of the design mapping
         values: [0.40, 0.43]
         name: link                  # optional column name (default: the path or family)
-    objective: worst_position_error # minimised by the optimizer; ranks "best" (see OBJECTIVES)
+    objective: worst_position_error # minimised by the optimizer; ranks "best" (see OBJECTIVES,
+                                    # and certified_worst_position_error: a certified bound,
+                                    # 10-60 s per design, for the final ranking of a short list)
+    certify:                        # only with objective certified_worst_position_error
+      gap: 0.05                     # relative gap (U - L) / L of each design's bound
+      max_seconds: 120              # time budget per design [s]; the row says if it was reached
     constraints:                    # a design is feasible only if all of these hold
       min_fraction_ok: 1.0          # fraction of nodes with status OK (default 1: all)
       max: {worst_orientation_error: 1.0e-4}   # upper bounds on metrics (SI)
@@ -69,6 +74,9 @@ from parerr_ros.accuracy.yaml_bounds import YamlBoundsError, load_bounded_yaml
 
 from .params import FAMILY, FAMILY_LEG_TYPES, PathError, get_path, parse_path
 from .spec_model import (
+    CERTIFIED_OBJECTIVE,
+    CERTIFY_GAP,
+    CERTIFY_SECONDS,
     MAX_NODES,
     METHODS,
     METRICS,
@@ -141,7 +149,7 @@ def _study_from_mapping(data, source, folder, default_name) -> StudySpec:
     if not isinstance(data, Mapping):
         raise StudyError([("<root>", "must be a mapping")], source)
     known = {"name", "base", "workspace", "analysis", "joints", "parameters", "objective"}
-    check.keys(data, "", known | {"constraints", "search", "batch_size", "description"})
+    check.keys(data, "", known | {"constraints", "search", "batch_size", "description", "certify"})
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name.strip():
         check.fail("name", f"must be a non-empty string (got {short_repr(name)})")
@@ -152,10 +160,13 @@ def _study_from_mapping(data, source, folder, default_name) -> StudySpec:
     window, max_stroke = _read_joints(data.get("joints", {}), base, check)
     parameters = _read_parameters(data.get("parameters"), base, check)
     objective = data.get("objective", "worst_position_error")
-    if objective not in OBJECTIVES:
+    if objective not in (*OBJECTIVES, CERTIFIED_OBJECTIVE):
         check.fail(
-            "objective", f"must be one of {', '.join(OBJECTIVES)} (got {short_repr(objective)})"
+            "objective",
+            f"must be one of {', '.join((*OBJECTIVES, CERTIFIED_OBJECTIVE))} "
+            f"(got {short_repr(objective)})",
         )
+    certify_gap, certify_seconds = _read_certify(data, objective, check)
     constraints = _read_constraints(data.get("constraints", {}), max_stroke, check)
     search = _read_search(data.get("search", {}), parameters, check)
     batch_size = check.integer(data.get("batch_size", 4), "batch_size", 1) or 4
@@ -177,7 +188,28 @@ def _study_from_mapping(data, source, folder, default_name) -> StudySpec:
         constraints=constraints,
         search=search,
         batch_size=batch_size,
+        certify_gap=certify_gap,
+        certify_seconds=certify_seconds,
     )
+
+
+def _read_certify(data: Mapping, objective: Any, check: FieldCheck) -> tuple[float, float]:
+    """``certify.gap`` and ``certify.max_seconds`` (defaults when absent)."""
+    if "certify" not in data:
+        return CERTIFY_GAP, CERTIFY_SECONDS
+    value = data["certify"]
+    if objective != CERTIFIED_OBJECTIVE:
+        check.fail("certify", f"only with objective: {CERTIFIED_OBJECTIVE}")
+        return CERTIFY_GAP, CERTIFY_SECONDS
+    if not isinstance(value, Mapping):
+        check.fail("certify", "must be a mapping with gap and max_seconds")
+        return CERTIFY_GAP, CERTIFY_SECONDS
+    check.keys(value, "certify", {"gap", "max_seconds"})
+    gap = check.number(value.get("gap", CERTIFY_GAP), "certify.gap", positive=True)
+    seconds = check.number(
+        value.get("max_seconds", CERTIFY_SECONDS), "certify.max_seconds", positive=True
+    )
+    return gap or CERTIFY_GAP, seconds or CERTIFY_SECONDS
 
 
 def _read_base(value: Any, folder: Path | None, check: FieldCheck) -> tuple[str, dict]:

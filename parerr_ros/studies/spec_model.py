@@ -12,7 +12,7 @@ from typing import Any
 from ..accuracy.design import METHODS  # noqa: F401 - spec.py's, from the one list
 from ..accuracy.field_check import FieldCheck as CoreFieldCheck
 from ..accuracy.field_check import FieldProblemsError, key_text, short_repr
-from .scoring import count_names, metric_names
+from .scoring import CERTIFIED_BOOL, CERTIFIED_FLOATS, count_names, metric_names
 
 STRATEGIES = ("grid", "sobol", "lhs", "optimize")
 WINDOWS = ("placed", "fixed")
@@ -24,8 +24,13 @@ OBJECTIVES = (
     "stroke",
     "required_stroke",
 )
+#: The objective scored by a certified bound (``maps.certify``): 10-60 s per design.
+CERTIFIED_OBJECTIVE = "certified_worst_position_error"
 #: Metrics that can be bounded in ``constraints.max`` / ``constraints.min``.
 METRICS = (*OBJECTIVES, "fraction_ok", "min_singularity_measure")
+#: Default relative gap (U - L) / L and time budget [s] per design of the certified bound.
+CERTIFY_GAP = 0.05
+CERTIFY_SECONDS = 120.0
 #: Largest number of required-workspace nodes per orientation.
 MAX_NODES = 2_000_000
 
@@ -34,6 +39,8 @@ MAX_NODES = 2_000_000
 RESERVED_COLUMNS = {
     *metric_names(0),
     *count_names(),
+    *CERTIFIED_FLOATS,
+    CERTIFIED_BOOL,
     *("design_id", "study_hash", "status", "feasible", "reason", "seconds", "worker"),
 }
 RESERVED_PREFIXES = ("worst_position_error_o", "worst_orientation_error_o")
@@ -109,6 +116,9 @@ class StudySpec:
     constraints: Constraints
     search: Search
     batch_size: int
+    #: Certified objective only: relative gap and time budget [s] of each design's bound.
+    certify_gap: float = CERTIFY_GAP
+    certify_seconds: float = CERTIFY_SECONDS
     #: Implausible values (field path: reason), e.g. orientations over 2π; see
     #: :func:`.spec.study_from_mapping`.
     warnings: tuple[str, ...] = ()
@@ -117,6 +127,11 @@ class StudySpec:
     def labels(self) -> list[str]:
         """Parameter column names, in spec order."""
         return [p.label for p in self.parameters]
+
+    @property
+    def certified(self) -> bool:
+        """The objective is the certified bound: each design is also certified."""
+        return self.objective == CERTIFIED_OBJECTIVE
 
     def study_hash(self) -> str:
         """Fingerprint of everything that changes a design's score (not the search or rules)."""
@@ -130,6 +145,8 @@ class StudySpec:
             "window": self.window,
             "parameters": [(p.label, p.kind, p.target) for p in self.parameters],
         }
+        if self.certified:  # only then: the hash (and design ids) of other studies unchanged
+            payload["certify"] = [self.certify_gap, self.certify_seconds]
         text = json.dumps(payload, sort_keys=True, default=float)
         return hashlib.sha1(text.encode()).hexdigest()[:12]
 

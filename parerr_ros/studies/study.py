@@ -39,7 +39,9 @@ def run_study(
     out = Path(out)
     started = time.perf_counter()
     study_hash = spec.study_hash()
-    table = ResultsTable(out, spec.labels, len(spec.orientations), study_hash)
+    table = ResultsTable(
+        out, spec.labels, len(spec.orientations), study_hash, certified=spec.certified
+    )
     runner = StudyRunner(spec, table, client, progress=progress, on_rows=on_rows)
     table.update_feasibility(runner.judge)
     interrupted = False

@@ -15,7 +15,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .scoring import count_names, metric_names
+from .scoring import CERTIFIED_BOOL, CERTIFIED_FLOATS, count_names, metric_names
 
 RESULTS = "results.parquet"
 PARTS = "results.parts"
@@ -28,8 +28,9 @@ class TableMismatchError(ValueError):
     """The output folder holds results of another study (different workspace, base, ...)."""
 
 
-def schema(labels: list[str], orientation_count: int) -> pa.Schema:
-    """Column types: ids and texts as strings, parameters and metrics float64 [SI]."""
+def schema(labels: list[str], orientation_count: int, certified: bool = False) -> pa.Schema:
+    """Column types: ids and texts as strings, parameters and metrics float64 [SI]; with
+    ``certified``, the certified bound's columns too."""
     fields = [
         pa.field("design_id", pa.string()),
         pa.field("study_hash", pa.string()),
@@ -40,6 +41,9 @@ def schema(labels: list[str], orientation_count: int) -> pa.Schema:
     fields += [pa.field(label, pa.float64()) for label in labels]
     fields += [pa.field(name, pa.float64()) for name in metric_names(orientation_count)]
     fields += [pa.field(name, pa.int64()) for name in count_names()]
+    if certified:
+        fields += [pa.field(name, pa.float64()) for name in CERTIFIED_FLOATS]
+        fields += [pa.field(CERTIFIED_BOOL, pa.bool_())]
     fields += [pa.field("seconds", pa.float64()), pa.field("worker", pa.string())]
     return pa.schema(fields)
 
@@ -51,11 +55,19 @@ class ResultsTable:
         folder: the study's output folder (created if needed).
         labels: parameter column names; orientation_count: orientations of the workspace.
         study_hash: :meth:`~.spec.StudySpec.study_hash`; rows of another hash are refused.
+        certified: the study's objective is the certified bound (its columns are kept).
     """
 
-    def __init__(self, folder: Path, labels: list[str], orientation_count: int, study_hash: str):
+    def __init__(
+        self,
+        folder: Path,
+        labels: list[str],
+        orientation_count: int,
+        study_hash: str,
+        certified: bool = False,
+    ):
         self.folder = Path(folder)
-        self.schema = schema(labels, orientation_count)
+        self.schema = schema(labels, orientation_count, certified)
         self.study_hash = study_hash
         self.rows: dict[str, dict] = {}
         self._part = 0
