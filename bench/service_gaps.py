@@ -101,7 +101,8 @@ def main() -> int:
         except ExternalShutdownException:
             pass
 
-    threading.Thread(target=spin, daemon=True).start()
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     folder = Path(tempfile.mkdtemp(prefix="parerr-gaps-"))
     bin_dir = Path(sys.executable).parent
     node_process = subprocess.Popen(
@@ -126,6 +127,12 @@ def main() -> int:
             print("node did not come up", file=sys.stderr)
             return 2
         time.sleep(5.0)  # the stream process starts, the node's workers warm up
+        # One unmeasured call of each kind: what is loaded or compiled on first use anywhere
+        # (the kernels of a fresh numba cache) is not what is measured.
+        for _name, client, request in calls[:1] + calls[2:]:
+            future = client.call_async(request)
+            while not future.done():
+                time.sleep(0.01)
         for run in range(1, args.runs + 1):
             for name, client, request in calls:
                 start = time.time_ns()
@@ -140,6 +147,8 @@ def main() -> int:
         stream_process.wait(timeout=60)
         node_process.send_signal(signal.SIGINT)
         node_process.wait(timeout=60)
+        executor.shutdown(timeout_sec=5)  # before rclpy: a spinning thread at exit aborts
+        spinner.join(timeout=5)
         rclpy.try_shutdown()
     answers = np.sort(np.load(answers_file))
     print(

@@ -33,6 +33,18 @@ def add_commands(commands) -> dict:
         help="error method; empty = the node's default",
     )
     call.add_argument(
+        "--certify",
+        action="store_true",
+        help="also ask for the certified bound of the errors over the whole workspace at this "
+        "orientation (U >= every pose's local maximum; can take minutes)",
+    )
+    call.add_argument(
+        "--certify-gap",
+        type=float,
+        default=0.0,
+        help="relative gap (U - L) / L the certification aims at; 0 = the node's 0.01",
+    )
+    call.add_argument(
         "--action",
         default=DEFAULT_ACTION,
         help=f"error-map action name (default {DEFAULT_ACTION}): progress bar, Ctrl-C cancels",
@@ -90,6 +102,8 @@ def cmd_call_map(args, parser) -> int:
     request.phi = args.phi if args.phi is not None else math.radians(args.phi_deg)
     request.resolution = args.resolution
     request.method = args.method
+    request.certify = args.certify
+    request.certify_gap = args.certify_gap
     # No rclpy signal handlers: Ctrl-C raises KeyboardInterrupt with the context still up, so
     # the goal can be canceled before exiting.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -122,7 +136,11 @@ def cmd_call_map(args, parser) -> int:
             response = future.result()
         else:
             goal = MapAction.Goal(
-                phi=request.phi, resolution=request.resolution, method=request.method
+                phi=request.phi,
+                resolution=request.resolution,
+                method=request.method,
+                certify=request.certify,
+                certify_gap=request.certify_gap,
             )
             with ProgressBar("error map") as bar:
                 status, response = run_map_goal(node, args.action, goal, args.timeout, bar)
@@ -145,11 +163,56 @@ def cmd_call_map(args, parser) -> int:
         return 1
     error_map = error_map_from_response(response)
     summary = error_map.summary()
+    text = format_map_summary(summary)
+    if args.certify:
+        summary["certified"] = _certified(response)
+        text += "\n" + _certified_text(summary["certified"])
     written = []
     if args.out is not None:
         written = save_map_outputs(error_map, summary, design, args.out, args.png, args.force)
-    print_summary(summary, args.json, format_map_summary(summary), written)
+    print_summary(summary, args.json, text, written)
     return 0
+
+
+def _certified(response) -> dict:
+    """The certification fields of a map response (SI units; None for NaN)."""
+
+    def value(number: float):
+        return number if math.isfinite(number) else None
+
+    return {
+        "position_error": {
+            "lower": value(response.certified_position_lower),
+            "upper": value(response.certified_position_upper),
+        },
+        "orientation_error": {
+            "lower": value(response.certified_orientation_lower),
+            "upper": value(response.certified_orientation_upper),
+        },
+        "flagged_area_fraction": value(response.certified_flagged_fraction),
+        "status": response.certify_status,
+    }
+
+
+def _certified_text(certified: dict) -> str:
+    """Human lines for :func:`_certified` (µm, degrees)."""
+    from ..accuracy import units
+
+    def span(part: dict, convert, digits: int) -> str:
+        low, up = part["lower"], part["upper"]
+        if up is None:
+            return "no bound"
+        low_text = f"{convert(low):.{digits}f}" if low is not None else "?"
+        return f"{low_text} <= max <= {convert(up):.{digits}f}"
+
+    fraction = certified["flagged_area_fraction"]
+    return (
+        f"  certified over the workspace: position [µm] "
+        f"{span(certified['position_error'], units.micrometres, 3)}; orientation [deg] "
+        f"{span(certified['orientation_error'], units.degrees, 6)}; flagged area "
+        + (f"{fraction:.2%}" if fraction is not None else "?")
+        + f" ({certified['status']})"
+    )
 
 
 def _node_design(node, service: str, timeout: float, load):

@@ -42,6 +42,7 @@ from .worker_jobs import (
     certify_gap_problems,
     fill_certificate,
     map_in_worker,
+    warm_up,
 )
 from .workers import BrokenProcessPool, ComputeWorker, await_worker
 
@@ -179,6 +180,9 @@ class MapAndBatchServices:
         }
         self.map_action_name = f"{node.get_fully_qualified_name()}/error_map"
         self._worker = ComputeWorker()
+        # The kernels compiled (or loaded) and matplotlib imported now, not by the first call:
+        # a first map or batch is then as fast as the next ones.
+        self._worker.submit(warm_up, settings.design, settings.edge_points)
         self._map_calls = 0
         self._waiting_jobs = 0
         # Responses, map topics and logged maps leave on this thread, each response before
