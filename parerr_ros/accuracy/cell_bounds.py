@@ -339,7 +339,12 @@ def item_bounds(
     ]
     a_lo, a_hi, _, _, moved_degenerate = gradient_enclosure(design, *moved)
     slope_change = np.maximum(np.abs(a_hi - b_lo), np.abs(a_lo - b_hi))  # |G_a - G_b| bound
-    _, q_moved, _ = point_jacobian(design, centre + centre_error)
+    # g at p_c + d* as the exact sum (a tiny box: the float sum is rounded)
+    moved_point = centre + centre_error
+    _, _, q_moved, _, _ = gradient_enclosure(
+        design,
+        *[Interval(_down(moved_point[:, k]), _up(moved_point[:, k])) for k in range(3)],
+    )
     newton_residual = _joint_difference(design, q_moved, target)
     second_mid = dq_centre + newton_residual.mid
     second_rad = (

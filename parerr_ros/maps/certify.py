@@ -9,10 +9,10 @@ of joint errors; each item's upper bound comes from :func:`.accuracy.cell_bounds
 (``auto``, exact edge maxima) finds at poses of the region: attained, with its pose and joint
 errors.
 
-1. Certification. Each cell is tried with its joint-error box split into m^3 equal sub-boxes,
-   m = 1, 2, 4, 8, 16 (finer only where the errors are large against the cell). It is
-   certified when every sub-box passes Krawczyk's test and the solutions of face-adjacent
-   sub-boxes are proven to be the same branch (the enclosure of one lies in the other's
+1. Certification. Each cell's joint-error box is split as an octree where Krawczyk's test
+   fails (down to 1/16 per axis, and only where the errors are large against the cell). A
+   cell is certified when every leaf passes the test and the solutions of face-adjacent
+   leaves are proven to be the same branch (the enclosure of one lies in the other's
    uniqueness box), the branch through the nominal pose at dq = 0: then the actual pose of
    every (p0, dq) is the one reached continuously from p0. A cell that fails is halved; at
    the smallest cell size it is flagged with its reason (Type 1 or Type 2 singularity,
@@ -37,8 +37,8 @@ from ..accuracy.cell_bounds import CellReason, item_bounds, point_jacobian
 from ..accuracy.design import RobotDesign
 from ..accuracy.workspace import DiskWorkspace, PolygonWorkspace, RectangleWorkspace, Workspace
 
-#: Sub-box counts per joint axis tried in the certification of a cell.
-SUBDIVISIONS = (1, 2, 4, 8, 16)
+#: Octree levels of a cell's joint box in the certification (4: down to 1/16 per axis).
+MAX_JOINT_LEVEL = 4
 #: Cells per axis of the starting grid over the region's bounding box.
 START_CELLS = 16
 #: Cell halvings below the starting size before a failing cell is flagged.
@@ -306,38 +306,59 @@ def _split(cells: np.ndarray, lever: float) -> np.ndarray:
     return np.concatenate([low, high])
 
 
-def _sub_boxes(eps: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The m^3 equal sub-boxes of the joint box (lo (m^3, 3), hi (m^3, 3), index (m^3, 3))."""
-    index = np.stack(np.meshgrid(*[np.arange(m)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
-    edges = np.linspace(-1.0, 1.0, m + 1)
-    lo = edges[index] * eps
-    hi = edges[index + 1] * eps
-    return lo, hi, index
+def _split_leaves(cell, lo, hi):
+    """Each joint leaf (unit box lo..hi, (N, 3)) into its 8 octants, with its cell index."""
+    middle = 0.5 * (lo + hi)
+    parts_lo, parts_hi = [], []
+    for index in range(8):
+        upper = np.array([(index >> bit) & 1 for bit in range(3)], dtype=bool)
+        parts_lo.append(np.where(upper, middle, lo))
+        parts_hi.append(np.where(upper, hi, middle))
+    return np.tile(cell, 8), np.concatenate(parts_lo), np.concatenate(parts_hi)
 
 
-def _same_branch(bounds, m: int, count: int) -> np.ndarray:
-    """(count,) True where, for each cell's m^3 sub-boxes (rows cell-major), every
-    face-adjacent pair's enclosure lies in the neighbour's uniqueness box and the sub-boxes
-    at dq = 0 hold the nominal pose."""
-    centre = bounds.centre_error.reshape(count, m, m, m, 3)
-    box = bounds.box_radius.reshape(count, m, m, m, 3)
-    enclosure = bounds.enclosure_radius.reshape(count, m, m, m, 3)
-    ok = np.ones(count, dtype=bool)
+def _select(results, mask) -> dict:
+    """The per-leaf arrays the certification keeps, of the leaves where ``mask`` holds."""
+    merged = _merge(
+        [
+            {
+                "position": b.position,
+                "orientation": b.orientation,
+                "centre": b.centre_error,
+                "box": b.box_radius,
+                "enclosure": b.enclosure_radius,
+            }
+            for b in results
+        ]
+    )
+    return {name: values[mask] for name, values in merged.items()}
+
+
+def _merge(parts: list[dict]) -> dict:
+    return {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
+
+
+def _same_branch(lo, hi, centre, box, enclosure) -> bool:
+    """True when one cell's proven joint leaves (unit boxes lo, hi (n, 3); their d*, D, K)
+    carry one branch: for every face-adjacent pair, one leaf's enclosure lies in the other's
+    uniqueness box, and the leaves touching dq = 0 hold the nominal pose (|d*| <= D)."""
+    touch_zero = np.all((lo <= 0.0) & (hi >= 0.0), axis=1)
+    if not np.all(np.abs(centre[touch_zero]) <= box[touch_zero]):
+        return False
+    if len(lo) == 1:
+        return True
+    # face-adjacent: touching along one axis, overlapping with positive length along the others
+    meets = (hi[:, None, :] == lo[None, :, :]) | (lo[:, None, :] == hi[None, :, :])
+    overlaps = (lo[:, None, :] < hi[None, :, :]) & (lo[None, :, :] < hi[:, None, :])
+    adjacent = np.zeros((len(lo), len(lo)), dtype=bool)
     for axis in range(3):
-        a = [slice(None)] * 5
-        b = [slice(None)] * 5
-        a[axis + 1] = slice(0, m - 1)
-        b[axis + 1] = slice(1, m)
-        a, b = tuple(a), tuple(b)
-        gap = np.abs(centre[a] - centre[b])
-        forward = (gap + enclosure[a] <= box[b]).all(axis=-1)
-        ok &= forward.reshape(count, -1).all(axis=1)
-    middle = [m // 2 - 1, m // 2] if m > 1 else [0]
-    for i in middle:
-        for j in middle:
-            for k in middle:
-                ok &= (np.abs(centre[:, i, j, k]) <= box[:, i, j, k]).all(axis=-1)
-    return ok
+        others = [k for k in range(3) if k != axis]
+        adjacent |= meets[..., axis] & overlaps[..., others[0]] & overlaps[..., others[1]]
+    first, second = np.nonzero(np.triu(adjacent, 1))
+    gap = np.abs(centre[first] - centre[second])
+    forward = np.all(gap + enclosure[first] <= box[second], axis=1)
+    backward = np.all(gap + enclosure[second] <= box[first], axis=1)
+    return bool(np.all(forward | backward))
 
 
 def certify(
@@ -346,7 +367,7 @@ def certify(
     phi_range: tuple[float, float],
     *,
     gap: float = 0.01,
-    max_items: int = 3_000_000,
+    max_items: int = 50_000_000,
     max_seconds: float = 600.0,
     progress: Callable[[float, str], None] | None = None,
 ) -> CertifiedBound:
@@ -435,49 +456,90 @@ def certify(
     pending = cells
     hard_reasons = (CellReason.UNREACHABLE, CellReason.JOINT_LIMITS, CellReason.TYPE1)
     while len(pending):
+        # L from every cell centre in the region: a lower bound of the region's worst case
+        # wherever it is; U covers the certified cells (the flagged ones are reported)
+        lower_bounds(_centres(pending))
         status = np.full(len(pending), -1)
         last_reason = np.full(len(pending), int(CellReason.NOT_PROVEN))
         # a finer joint box helps where the errors are large against the cell (the map is
         # nonlinear over the joint box); elsewhere a failing cell is halved at once
         joint_size = _joint_size(design, pending, eps)
         escalate = _cell_size(pending, lever) <= CELL_TO_JOINT * joint_size
-        for m in SUBDIVISIONS:
-            index = np.flatnonzero((status < 0) & (escalate | (m == 1)))
-            lo, hi, _ = _sub_boxes(eps, m)
-            per = m**3
-            step = max(1, BATCH // per)
-            for start in range(0, index.size, step):
-                if time.monotonic() - started > max_seconds:
-                    break
-                chunk = index[start : start + step]
-                rows = np.repeat(pending[chunk], per, axis=0)
-                sub_lo, sub_hi = np.tile(lo, (chunk.size, 1)), np.tile(hi, (chunk.size, 1))
-                bounds = item_bounds(design, rows, sub_lo, sub_hi)
-                evaluated += rows.shape[0]
-                reason = bounds.reason.reshape(chunk.size, per)
-                worst = reason.max(axis=1)
-                proven = (worst == 0) & _same_branch(bounds, m, chunk.size)
-                hard = np.isin(worst, hard_reasons)
-                status[chunk[proven]] = 0
-                status[chunk[hard & ~proven]] = worst[hard & ~proven]
-                last_reason[chunk] = np.where(worst > 0, worst, CellReason.NOT_PROVEN)
-                if proven.any():
-                    # L only at poses of certified cells, so that L <= U compares like with like
-                    lower_bounds(_centres(pending[chunk[proven]]))
-                    keep = np.repeat(proven, per)
-                    certified_cells += int(proven.sum())
-                    for name, values in (
-                        ("cells", rows),
-                        ("lo", sub_lo),
-                        ("hi", sub_hi),
-                        ("pos", bounds.position),
-                        ("ori", bounds.orientation),
-                        ("centre", bounds.centre_error),
-                        ("box", bounds.box_radius),
-                    ):
-                        parts[name].append(values[keep])
-            if time.monotonic() - started > max_seconds:
+        # joint leaves of every cell, in units of eps: each failing leaf is split in 8
+        leaf_cell = np.arange(len(pending))
+        leaf_lo = np.full((len(pending), 3), -1.0)
+        leaf_hi = np.full((len(pending), 3), 1.0)
+        proven_leaves: list[tuple] = []
+        for level in range(MAX_JOINT_LEVEL + 1):
+            if not leaf_cell.size or time.monotonic() - started > max_seconds:
                 break
+            reason = np.empty(leaf_cell.size, dtype=np.int8)
+            results = []
+            for start in range(0, leaf_cell.size, BATCH):
+                part = slice(start, start + BATCH)
+                bounds = item_bounds(
+                    design, pending[leaf_cell[part]], leaf_lo[part] * eps, leaf_hi[part] * eps
+                )
+                reason[part] = bounds.reason
+                results.append(bounds)
+            evaluated += leaf_cell.size
+            good = reason == 0
+            proven_leaves.append(
+                (leaf_cell[good], leaf_lo[good], leaf_hi[good], _select(results, good))
+            )
+            bad_cells = np.unique(leaf_cell[~good])
+            worst = np.zeros(len(pending), dtype=np.int8)
+            np.maximum.at(worst, leaf_cell[~good], reason[~good])
+            hard = np.isin(worst, hard_reasons)
+            give_up = np.zeros(len(pending), dtype=bool)
+            give_up[bad_cells] = hard[bad_cells] | ~escalate[bad_cells] | (level == MAX_JOINT_LEVEL)
+            last_reason[bad_cells] = worst[bad_cells]
+            status[give_up] = np.where(hard[give_up], worst[give_up], last_reason[give_up])
+            split = ~good & ~give_up[leaf_cell]
+            leaf_cell, leaf_lo, leaf_hi = _split_leaves(
+                leaf_cell[split], leaf_lo[split], leaf_hi[split]
+            )
+        status[np.isin(np.arange(len(pending)), leaf_cell) & (status < 0)] = CellReason.NOT_PROVEN
+        # cells whose every leaf is proven: the branch check over their leaves
+        done = np.flatnonzero(status < 0)
+        if done.size and proven_leaves:
+            cell_of = np.concatenate([p[0] for p in proven_leaves])
+            lo_all = np.concatenate([p[1] for p in proven_leaves])
+            hi_all = np.concatenate([p[2] for p in proven_leaves])
+            merged = _merge([p[3] for p in proven_leaves])
+            order = np.argsort(cell_of, kind="stable")
+            cell_of, lo_all, hi_all = cell_of[order], lo_all[order], hi_all[order]
+            merged = {name: values[order] for name, values in merged.items()}
+            starts = np.searchsorted(cell_of, done, side="left")
+            ends = np.searchsorted(cell_of, done, side="right")
+            certified_now = []
+            for cell, first, last in zip(done, starts, ends, strict=True):
+                rows = slice(first, last)
+                if _same_branch(
+                    lo_all[rows],
+                    hi_all[rows],
+                    merged["centre"][rows],
+                    merged["box"][rows],
+                    merged["enclosure"][rows],
+                ):
+                    status[cell] = 0
+                    certified_now.append((cell, rows))
+                else:
+                    status[cell] = CellReason.NOT_PROVEN
+            if certified_now:
+                certified_cells += len(certified_now)
+                for cell, rows in certified_now:
+                    count = rows.stop - rows.start
+                    parts["cells"].append(np.repeat(pending[cell][None], count, axis=0))
+                    parts["lo"].append(lo_all[rows] * eps)
+                    parts["hi"].append(hi_all[rows] * eps)
+                    for name, key in (
+                        ("pos", "position"),
+                        ("ori", "orientation"),
+                        ("centre", "centre"),
+                        ("box", "box"),
+                    ):
+                        parts[name].append(merged[key][rows])
         status = np.where(status < 0, last_reason, status)
         failing = status > 0
         small = _cell_size(pending, lever) <= 2.0 * min_side * 1.000001
