@@ -84,7 +84,9 @@ class _LegEnclosure:
     degenerate: np.ndarray
 
 
-def leg_enclosure(leg, x: Interval, y: Interval, cos_phi: Interval, sin_phi: Interval):
+def leg_enclosure(
+    leg, x: Interval, y: Interval, cos_phi: Interval, sin_phi: Interval, joints: bool = True
+):
     """:class:`_LegEnclosure` of one leg over the boxes ``x x y x phi`` (arrays (N,)).
 
     The gradient of the leg's inverse kinematics with respect to the attachment point C is
@@ -119,8 +121,8 @@ def leg_enclosure(leg, x: Interval, y: Interval, cos_phi: Interval, sin_phi: Int
         if leg.kind == ("RPR", 0):
             grad_x = -dy / distance_sq
             grad_y = dx / distance_sq
-            q = arctan2(dy, dx)
-            if leg.mode < 0:  # + pi as an interval that holds the real pi
+            q = arctan2(dy, dx) if joints else None  # arctan2 only where the joint is wanted
+            if joints and leg.mode < 0:  # + pi as an interval that holds the real pi
                 q = q + Interval.hull(np.pi, np.nextafter(np.pi, np.inf))
         elif leg.kind == ("RPR", 1):
             distance = distance_sq.sqrt()
@@ -151,14 +153,21 @@ def leg_enclosure(leg, x: Interval, y: Interval, cos_phi: Interval, sin_phi: Int
     )
 
 
-def gradient_enclosure(design: RobotDesign, x: Interval, y: Interval, phi: Interval):
+def gradient_enclosure(
+    design: RobotDesign, x: Interval, y: Interval, phi: Interval, joints: bool = True
+):
     """dg/dp over the boxes ``x x y x phi`` (arrays (N,)): (lo (N, 3, 3), hi (N, 3, 3), the
-    joint values as 3 Intervals, unreachable (N,), degenerate (N,)); row i = leg i."""
+    joint values as an Interval (N, 3), or None unless ``joints``, unreachable (N,), degenerate
+    (N,)); row i = leg i."""
     cos_phi, sin_phi = phi.cos(), phi.sin()
-    legs = [leg_enclosure(leg, x, y, cos_phi, sin_phi) for leg in design.legs]
+    legs = [leg_enclosure(leg, x, y, cos_phi, sin_phi, joints) for leg in design.legs]
     lo = np.stack([np.stack([g.lo for g in leg.gradient], axis=-1) for leg in legs], axis=-2)
     hi = np.stack([np.stack([g.hi for g in leg.gradient], axis=-1) for leg in legs], axis=-2)
-    q = Interval(np.stack([leg.q.lo for leg in legs], -1), np.stack([leg.q.hi for leg in legs], -1))
+    q = None
+    if joints:
+        q = Interval(
+            np.stack([leg.q.lo for leg in legs], -1), np.stack([leg.q.hi for leg in legs], -1)
+        )
     unreachable = np.any([leg.unreachable for leg in legs], axis=0)
     degenerate = np.any([leg.degenerate for leg in legs], axis=0)
     return lo, hi, q, unreachable, degenerate
@@ -224,7 +233,7 @@ def _krawczyk(design, centre, inverse, difference_mid, difference_rad, trial):
     shift_rad = np.abs(inverse) @ difference_rad[..., None]
     shift_rad = shift_rad[..., 0]
     rounding = ROUNDING_MARGIN * (np.abs(inverse) @ np.abs(difference_mid)[..., None])[..., 0]
-    g_lo, g_hi, _, _, degenerate = gradient_enclosure(design, *_box(centre, trial))
+    g_lo, g_hi, _, _, degenerate = gradient_enclosure(design, *_box(centre, trial), joints=False)
     magnitude = _contraction_magnitude(inverse, g_lo, g_hi)
     radius = (shift_rad + rounding + np.einsum("nij,nj->ni", magnitude, trial)) * (
         1.0 + ROUNDING_MARGIN
@@ -325,7 +334,7 @@ def item_bounds(
         )
         for k, v in enumerate((x, y, phi))
     ]
-    g2_lo, g2_hi, _, _, hull_degenerate = gradient_enclosure(design, *hull)
+    g2_lo, g2_hi, _, _, hull_degenerate = gradient_enclosure(design, *hull, joints=False)
     g2_mid = 0.5 * (g2_lo + g2_hi)
     g2_rad = _up(np.maximum(g2_hi - g2_mid, g2_mid - g2_lo))
     first_mid = np.einsum("nij,nj->ni", g2_mid, centre_error)
@@ -337,7 +346,7 @@ def item_bounds(
         Interval(_down(v.lo + centre_error[:, k]), _up(v.hi + centre_error[:, k]))
         for k, v in enumerate((x, y, phi))
     ]
-    a_lo, a_hi, _, _, moved_degenerate = gradient_enclosure(design, *moved)
+    a_lo, a_hi, _, _, moved_degenerate = gradient_enclosure(design, *moved, joints=False)
     slope_change = np.maximum(np.abs(a_hi - b_lo), np.abs(a_lo - b_hi))  # |G_a - G_b| bound
     # g at p_c + d* as the exact sum (a tiny box: the float sum is rounded)
     moved_point = centre + centre_error
@@ -386,7 +395,7 @@ def item_bounds(
             )
             for k, v in enumerate((x, y, phi))
         ]
-        e_lo, e_hi, _, _, e_degenerate = gradient_enclosure(design, *grown)
+        e_lo, e_hi, _, _, e_degenerate = gradient_enclosure(design, *grown, joints=False)
         magnitude = _contraction_magnitude(inverse[index], e_lo, e_hi)
         radius = (fixed[index] + np.einsum("nij,nj->ni", magnitude, trial[index])) * (
             1.0 + ROUNDING_MARGIN
@@ -451,14 +460,14 @@ def _determinant_sign_changes(design, x, y, phi) -> np.ndarray:
     """(N,) True where det(dg/dp) has other signs at the cell's vertices than at its centre:
     the cell then holds a Type 2 singularity (or a Type 1 one, flagged first), by continuity."""
     centre = [Interval.point(v.mid) for v in (x, y, phi)]
-    c_lo, c_hi, _, _, _ = gradient_enclosure(design, *centre)
+    c_lo, c_hi, _, _, _ = gradient_enclosure(design, *centre, joints=False)
     det_centre = det3(0.5 * (c_lo + c_hi))
     changes = np.zeros(det_centre.shape, dtype=bool)
     for vx in (x.lo, x.hi):
         for vy in (y.lo, y.hi):
             for vphi in (phi.lo, phi.hi):
                 vertex = [Interval.point(v) for v in (vx, vy, vphi)]
-                g_lo, g_hi, _, _, _ = gradient_enclosure(design, *vertex)
+                g_lo, g_hi, _, _, _ = gradient_enclosure(design, *vertex, joints=False)
                 changes |= det3(0.5 * (g_lo + g_hi)) * det_centre < 0.0
     return changes
 

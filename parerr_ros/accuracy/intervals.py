@@ -196,7 +196,10 @@ def arctan2(y: Interval, x: Interval) -> Interval:
     points, here the box's four corners.
     """
     centre = np.arctan2(y.mid, x.mid)
-    corners = [np.arctan2(cy, cx) for cy in (y.lo, y.hi) for cx in (x.lo, x.hi)]
+    if np.array_equal(x.lo, x.hi) and np.array_equal(y.lo, y.hi):  # points: one evaluation
+        corners = [np.arctan2(y.lo, x.lo)]
+    else:
+        corners = [np.arctan2(cy, cx) for cy in (y.lo, y.hi) for cx in (x.lo, x.hi)]
     offsets = np.stack([np.mod(angle - centre + np.pi, 2.0 * np.pi) - np.pi for angle in corners])
     low, high = _widen_transcendental(centre + offsets.min(axis=0), centre + offsets.max(axis=0))
     # the subtraction, mod and addition above each add an error below 4 ulp of 2 pi
