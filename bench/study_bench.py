@@ -1,156 +1,350 @@
 #!/usr/bin/env python3
-"""Benchmark of design studies on Dask: designs per second with 1 and 2 local workers, and the
-scheduling overhead per task.
+"""Benchmark of design studies (issue #23): where one design's time goes, designs per second
+in-process and on Dask with 1 and 2 workers, and the shipped study end to end against one
+0.5 mm corners map process of paper-3prr measured in the same run.
 
 Workload: the shipped study config/studies/paper_3prr.yaml (3-PRR, triangle of circumradius
-0.3 m at phi = 0 and 10 deg, method auto) at the grid step given by --step (default 5 mm:
-4625 nodes per orientation, 9250 poses per design), scoring --designs Sobol designs of its five
-family parameters. Each run scores the same designs into a fresh output folder on an already
-running LocalCluster (worker processes, one thread each, PARERR_THREADS=1) through
-StudyRunner.evaluate (Dask tasks, rows streamed into a Parquet table), so the figure is the
-study's steady throughput, not cluster start-up or the final outputs (timed separately: a
-resumed run_study, which only rewrites the table, best.yaml, pareto.png and summary.json).
+0.3 m at phi = 0 and 10 deg, 5 mm grid: 9250 poses per design, method auto).
 
-Also measured:
-- in-process scoring time per design (scoring.score_batch in this process, one thread), the
-  work a task does;
-- scheduling overhead per task: the mean round trip of --tasks no-op tasks submitted one by
-  one, all in flight, on 1 worker (client.submit + as_completed);
-- scoring time per design measured inside the workers (the rows' ``seconds``);
-- time per design with 1 worker minus the in-process time: what Dask and the table add.
+1. One design, stage by stage (thread CPU time, so a loaded machine disturbs it less than the
+   wall), in this process and inside a Dask worker: the grid and mask (once per workspace now),
+   the corner kernel (inverse kinematics and the 8 corner solves of every node), ``auto`` on
+   the decisive nodes (its conditions, edges and edge refinement where they fire), the
+   reductions, the task's transfer (pickled sizes and times), and for comparison ``auto`` on
+   every node (the scoring before #23). Dask's overhead: the round trip of a no-op task.
+2. Designs/s on --designs Sobol designs of the study's five parameters: in this process
+   (score_batch, one thread) and through StudyRunner.evaluate (tasks of several designs
+   spread over the workers, rows streamed to Parquet) on a running LocalCluster of 1 and 2
+   single-threaded worker processes. Every figure --repeats times: median (min, max).
+3. ``parerr study config/studies/paper_3prr.yaml`` as a process (default LocalCluster, cluster
+   start and outputs included), interleaved with ``parerr map --robot paper-3prr --method
+   corners --step 0.0005`` processes. Targets: <= 30 s wall, >= 128 designs/s, <= 40x the map
+   process (median of the per-run ratios); the table's error columns equal to ``auto`` on
+   every node, bit for bit, on --check designs (and every column within 1e-12 relative).
 
-Every figure is repeated --repeats times; min / median / max and the run count are printed.
+Exit status 1 when a target is missed or a check fails. ``--quick`` (``make bench-quick``):
+fewer designs and repeats, one study run.
 
-    .venv-jazzy/bin/python bench/study_bench.py [--step 0.005] [--designs 64] [--repeats 3]
+    .venv-jazzy/bin/python bench/study_bench.py [--quick] [--designs 64] [--repeats 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import math
 import os
-import platform
+import pickle
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-from parerr_ros.studies import load_study, run_study  # noqa: E402
+import numpy as np  # noqa: E402
+from figures import failures, report, spread  # noqa: E402
+
+from parerr_ros.accuracy import design_from_mapping, local_max_errors  # noqa: E402
+from parerr_ros.studies import load_study, scoring  # noqa: E402
 from parerr_ros.studies.params import candidate_mapping  # noqa: E402
-from parerr_ros.studies.runner import StudyRunner, dask_client  # noqa: E402
-from parerr_ros.studies.scoring import ScoringSettings, score_batch  # noqa: E402
+from parerr_ros.studies.runner import SPREAD, StudyRunner, dask_client  # noqa: E402
 from parerr_ros.studies.search import qmc_value_sets  # noqa: E402
 from parerr_ros.studies.table import ResultsTable  # noqa: E402
 
 SPEC = HERE.parent / "config" / "studies" / "paper_3prr.yaml"
+STUDY_WALL_TARGET = 30.0  # [s]
+STUDY_RATE_TARGET = 128.0  # designs/s
+STUDY_MAP_RATIO_TARGET = 40.0  # study wall / one 0.5 mm corners map process
+RELATIVE_TOLERANCE = 1e-12
 
 
-def spread(values: list[float]) -> str:
-    return (
-        f"min {min(values):.3g}  median {statistics.median(values):.3g}  "
-        f"max {max(values):.3g}  ({len(values)} runs)"
-    )
+def load_text() -> str:
+    return "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 def no_op(index: int) -> int:
     return index
 
 
-def study_spec(step: float, designs: int, batch_size: int):
-    """The shipped study with its step, a Sobol search of ``designs`` and no base design."""
-    import dataclasses
-
+def sobol_spec(designs: int):
+    """The shipped study with a Sobol search of ``designs`` designs and no base design."""
     spec = load_study(SPEC)
     search = dataclasses.replace(
         spec.search, strategy="sobol", samples=designs, include_base=False, seed=7
     )
-    return dataclasses.replace(spec, step=step, search=search, batch_size=batch_size)
+    return dataclasses.replace(spec, search=search)
+
+
+def stages(batch, settings, repeats: int) -> dict[str, list[float]]:
+    """Thread CPU time [ms] of each stage of scoring, per design (min over repeats)."""
+    times: dict[str, list[float]] = {}
+
+    def cpu(key, function):
+        best, result = math.inf, None
+        for _ in range(repeats):
+            started = time.thread_time()
+            result = function()
+            best = min(best, time.thread_time() - started)
+        times.setdefault(key, []).append(best * 1e3)
+        return result
+
+    for _identifier, _values, mapping in batch:
+        design = cpu("design from mapping", lambda m=mapping: design_from_mapping(m))
+        poses = cpu(
+            "grid and mask (uncached)", lambda d=design: scoring.required_poses(d, settings)
+        )
+        count = len(settings.orientations)
+        per = len(poses) // count
+        blocks = [slice(k * per, (k + 1) * per) for k in range(count)]
+        corners = cpu(
+            "corner kernel (IK + 8 corners, every node)",
+            lambda d=design, p=poses: local_max_errors(d, p, "corners", backend="compiled"),
+        )
+        values = scoring._values_of(corners)
+        nodes = cpu(
+            "decisive nodes (selection)",
+            lambda v=values, b=blocks: scoring.decisive_nodes(v, b),
+        )
+        cpu(
+            "auto on the decisive nodes (conditions, edges)",
+            lambda d=design, p=poses, n=nodes: local_max_errors(
+                d, p[n], "auto", backend="compiled"
+            ),
+        )
+        times.setdefault("decisive nodes [count]", []).append(float(nodes.size))
+        cpu("whole score_mapping", lambda m=mapping: scoring.score_mapping(m, settings))
+        cpu(
+            "before #23: auto on every node",
+            lambda d=design, p=poses: local_max_errors(d, p, "auto", backend="compiled"),
+        )
+    whole = np.array(times["whole score_mapping"])
+    parts = sum(
+        np.array(times[key])
+        for key in (
+            "design from mapping",
+            "corner kernel (IK + 8 corners, every node)",
+            "decisive nodes (selection)",
+            "auto on the decisive nodes (conditions, edges)",
+        )
+    )
+    times["reductions and the rest (whole minus parts)"] = list(whole - parts)
+    return times
+
+
+def stage_lines(where: str, times: dict[str, list[float]]) -> None:
+    for key, values in times.items():
+        unit = "" if "[count]" in key else " ms"
+        report(
+            "stages",
+            f"{where}: {key}: median {statistics.median(values):.3g}{unit} "
+            f"(min {min(values):.3g}, max {max(values):.3g}; {len(values)} designs)",
+        )
+
+
+def bench_stages(batch, settings, repeats: int, client) -> None:
+    """Section 1: in this process and in a worker; transfer; the no-op round trip."""
+    client.run(scoring.keep_freed_memory)  # as score_batch does on a worker's first task
+    report("stages", f"one design, thread CPU time, min of {repeats} repeats; {load_text()}")
+    stage_lines("in-process", stages(batch, settings, repeats))
+    worker_times = list(client.run(stages, batch, settings, repeats).values())[0]
+    stage_lines("inside a Dask worker", worker_times)
+    arguments = pickle.dumps((batch, settings))
+    started = time.perf_counter()
+    rows = scoring.score_batch(batch, settings)
+    scored = time.perf_counter() - started
+    result = pickle.dumps(rows)
+    started = time.perf_counter()
+    for _ in range(20):
+        pickle.loads(pickle.dumps((batch, settings)))
+        pickle.loads(pickle.dumps(rows))
+    pickling = (time.perf_counter() - started) / 20
+    report(
+        "transfer",
+        f"a task of {len(batch)} designs: {len(arguments) / 1e3:.1f} kB of arguments, "
+        f"{len(result) / 1e3:.1f} kB of rows; pickle + unpickle both {pickling * 1e3:.2f} ms "
+        f"({pickling / scored * 100:.2f} % of its scoring)",
+    )
+    trips = []
+    for _ in range(3):
+        started = time.perf_counter()
+        futures = [client.submit(no_op, i, pure=False) for i in range(200)]
+        client.gather(futures)
+        trips.append((time.perf_counter() - started) / 200 * 1e3)
+    report("dask", f"no-op task, 200 in flight, 1 worker: {spread(trips, '.2f', ' ms')} per task")
+
+
+def bench_rates(spec, batch, settings, value_sets, repeats: int) -> None:
+    """Section 2: designs/s in-process and with 1 and 2 workers."""
+    rates, cpu = [], []
+    for _ in range(repeats):
+        started, started_cpu = time.perf_counter(), time.thread_time()
+        scoring.score_batch(batch, settings)
+        rates.append(len(batch) / (time.perf_counter() - started))
+        cpu.append((time.thread_time() - started_cpu) / len(batch) * 1e3)
+    report(
+        "rate",
+        f"in-process (1 thread): {spread(rates, '.1f')} designs/s; CPU "
+        f"{spread(cpu, '.2f', ' ms')} per design ({repeats} runs of {len(batch)} designs; "
+        f"{load_text()})",
+    )
+    for workers in (1, 2):
+        with dask_client(workers=workers) as client:
+            client.run(scoring.score_batch, batch[:2], settings)  # warm every worker
+            rates, inside = [], []
+            for _ in range(repeats):
+                with tempfile.TemporaryDirectory() as folder:
+                    table = ResultsTable(
+                        Path(folder), spec.labels, len(spec.orientations), spec.study_hash()
+                    )
+                    runner = StudyRunner(spec, table, client)
+                    started = time.perf_counter()
+                    runner.evaluate(value_sets, SPREAD)
+                    rates.append(runner.evaluated / (time.perf_counter() - started))
+                    inside.append(statistics.mean(r["seconds"] for r in table.rows.values()))
+            report(
+                "rate",
+                f"Dask, {workers} worker(s): {spread(rates, '.1f')} designs/s ({repeats} runs of "
+                f"{len(value_sets)} designs, spread {runner.spread_batch(len(value_sets))} per "
+                f"task); wall inside the worker {spread(np.array(inside) * 1e3, '.2f', ' ms')} "
+                f"per design; {load_text()}",
+            )
+
+
+def parerr_command() -> list[str]:
+    return [sys.executable, "-c", "from parerr_ros.cli import run; run()"]
+
+
+def bench_study(runs: int, check: int, scratch: Path) -> None:
+    """Section 3: the shipped study as a process against a 0.5 mm corners map process."""
+    study_walls, map_walls, rates, loads = [], [], [], []
+    out = None
+    for run in range(runs):
+        map_out = scratch / f"map-{run}"
+        started = time.perf_counter()
+        subprocess.run(
+            [
+                *parerr_command(),
+                *("map", "--robot", "paper-3prr", "--phi-deg", "0", "--method", "corners"),
+                *("--step", "0.0005", "--out", str(map_out), "--json"),
+            ],
+            check=True,
+            capture_output=True,
+        )
+        map_walls.append(time.perf_counter() - started)
+        out = scratch / f"study-{run}"
+        loads.append(os.getloadavg()[0])
+        started = time.perf_counter()
+        done = subprocess.run(
+            [*parerr_command(), "study", str(SPEC), "--out", str(out), "--json"],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        study_walls.append(time.perf_counter() - started)
+        summary = json.loads(done.stdout)
+        rates.append(summary["n_designs"] / study_walls[-1])
+    ratios = np.array(study_walls) / np.array(map_walls)
+    where = f"{runs} run(s), 1-minute load average at the starts {spread(loads, '.1f')}"
+    report(
+        "study",
+        f"parerr study {SPEC.name}: {summary['n_designs']} designs, {summary['n_feasible']} "
+        f"feasible, {spread(study_walls, '.1f', ' s')} wall (target <= {STUDY_WALL_TARGET:g} s); "
+        f"{where}",
+        float(np.median(study_walls)) <= STUDY_WALL_TARGET,
+    )
+    report(
+        "study",
+        f"{spread(rates, '.0f')} designs/s over the whole command (target >= "
+        f"{STUDY_RATE_TARGET:g})",
+        float(np.median(rates)) >= STUDY_RATE_TARGET,
+    )
+    report(
+        "study",
+        f"one 0.5 mm corners map process of paper-3prr {spread(map_walls, '.2f', ' s')}; study / "
+        f"map {spread(ratios, '.1f', 'x')} (target <= {STUDY_MAP_RATIO_TARGET:g}x)",
+        float(np.median(ratios)) <= STUDY_MAP_RATIO_TARGET,
+    )
+    check_table(out, check)
+
+
+def check_table(out: Path, count: int) -> None:
+    """Rows of the study table against auto on every node (the scoring before #23)."""
+    import pyarrow.parquet as pq
+
+    spec = load_study(SPEC)
+    settings = scoring.ScoringSettings(
+        spec.orientations, spec.step, spec.method, corners_first=False
+    )
+    rows = [r for r in pq.read_table(out / "results.parquet").to_pylist() if r["status"] == "ok"]
+    pick = np.random.default_rng(0).choice(len(rows), size=min(count, len(rows)), replace=False)
+    # The worst designs of the table first: they decide the answer.
+    rows.sort(key=lambda r: r["worst_position_error"])
+    chosen = [rows[0], *(rows[i] for i in pick)]
+    names = scoring.metric_names(len(spec.orientations)) + scoring.count_names()
+    worst, identical = 0.0, True
+    for row in chosen:
+        mapping = candidate_mapping(spec, {label: row[label] for label in spec.labels})
+        expected = scoring.score_mapping(mapping, settings)
+        for name in names:
+            a, b = row[name], expected[name]
+            if isinstance(b, float) and math.isnan(b) and math.isnan(a):
+                continue
+            worst = max(worst, abs(a - b) / max(abs(b), 1e-300))
+            identical &= "error" not in name or a == b
+    report(
+        "check",
+        f"{len(chosen)} rows of the study's table (its best and random ones) against auto on "
+        f"every node: error columns bit-identical {identical}, every column within "
+        f"{worst:.1e} relative (target <= {RELATIVE_TOLERANCE:g})",
+        identical and worst <= RELATIVE_TOLERANCE,
+    )
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--step", type=float, default=0.005, help="grid step [m]")
-    parser.add_argument("--designs", type=int, default=64, help="designs per run")
-    parser.add_argument("--batch-size", type=int, default=1, help="designs per Dask task")
-    parser.add_argument("--repeats", type=int, default=3, help="runs per figure")
-    parser.add_argument("--tasks", type=int, default=300, help="no-op tasks for the overhead")
+    parser.add_argument("--quick", action="store_true", help="fewer designs, repeats, runs")
+    parser.add_argument("--designs", type=int, default=None, help="Sobol designs per rate run")
+    parser.add_argument("--repeats", type=int, default=None, help="runs per rate figure")
+    parser.add_argument("--study-runs", type=int, default=None, help="shipped-study processes")
+    parser.add_argument("--check", type=int, default=None, help="table rows checked")
     args = parser.parse_args()
+    designs = args.designs or (16 if args.quick else 64)
+    repeats = args.repeats or (2 if args.quick else 3)
+    study_runs = args.study_runs or (1 if args.quick else 3)
+    check = args.check or (5 if args.quick else 20)
 
     os.environ["PARERR_THREADS"] = "1"
-    spec = study_spec(args.step, args.designs, args.batch_size)
-    settings = ScoringSettings(spec.orientations, spec.step, spec.method, spec.edge_points)
+    started = time.perf_counter()
+    spec = sobol_spec(designs)
+    settings = scoring.ScoringSettings(spec.orientations, spec.step, spec.method)
     value_sets = qmc_value_sets(spec)
     batch = [(f"d{i}", v, candidate_mapping(spec, v)) for i, v in enumerate(value_sets)]
-    rows = score_batch(batch[:2], settings)  # warm-up (numba cache load)
-    nodes = rows[0].get("n_nodes", 0)
-    print(
-        f"machine: {platform.node()} {platform.processor() or platform.machine()}, "
-        f"{len(os.sched_getaffinity(0))} cores usable; python {platform.python_version()}"
+    scoring.score_batch(batch[:2], settings)  # warm-up (kernel cache loads)
+    report(
+        "machine",
+        f"{len(os.sched_getaffinity(0))} cores usable; workload {spec.name}, 5 mm grid, "
+        f"{scoring.cached_required_poses(design_from_mapping(batch[0][2]), settings).shape[0]} "
+        f"poses per design, method {spec.method}; {load_text()}",
     )
-    print(
-        f"workload: {spec.name}, step {spec.step * 1e3:g} mm, {nodes} poses per design "
-        f"({len(spec.orientations)} orientations), method {spec.method}, "
-        f"{len(value_sets)} Sobol designs per run, {args.batch_size} design(s) per task"
-    )
-
-    direct = []
-    for _ in range(args.repeats):
-        started = time.perf_counter()
-        score_batch(batch, settings)
-        direct.append((time.perf_counter() - started) / len(batch) * 1e3)
-    print(f"in-process scoring [ms/design]:          {spread(direct)}")
-
-    per_design_1 = []
-    for workers in (1, 2):
-        with dask_client(workers=workers) as client:  # the cluster `parerr study` starts
-            per_design_1 += bench_workers(client, workers, spec, settings, batch, value_sets, args)
-    extra = [p - statistics.median(direct) for p in per_design_1]
-    print(f"Dask + table overhead per design, 1 worker [ms]: {spread(extra)}")
+    with dask_client(workers=1) as client:
+        bench_stages(batch[: 3 if args.quick else 8], settings, 2 if args.quick else 3, client)
+    bench_rates(spec, batch, settings, value_sets, repeats)
+    with tempfile.TemporaryDirectory(prefix="parerr-study-bench-") as scratch:
+        bench_study(study_runs, check, Path(scratch))
+    total = time.perf_counter() - started
+    if failures:
+        report("summary", f"{len(failures)} target(s) missed in {total:.0f} s:")
+        for failure in failures:
+            print(f"  - {failure}")
+        return 1
+    report("summary", f"all study targets met in {total:.0f} s")
     return 0
-
-
-def bench_workers(client, workers, spec, settings, batch, value_sets, args) -> list[float]:
-    """Designs/s, scoring time inside the worker and (1 worker) the no-op task round trip,
-    (2 workers) the outputs of a resumed run. Returns the ms per design of each run with 1
-    worker (none with 2)."""
-    from distributed import as_completed
-
-    client.run(score_batch, batch[:1], settings)  # warm every worker
-    rates, inside = [], []
-    for _ in range(args.repeats):
-        with tempfile.TemporaryDirectory() as folder:
-            table = ResultsTable(
-                Path(folder), spec.labels, len(spec.orientations), spec.study_hash()
-            )
-            runner = StudyRunner(spec, table, client)
-            started = time.perf_counter()
-            runner.evaluate(value_sets, args.batch_size)
-            rates.append(runner.evaluated / (time.perf_counter() - started))
-            inside.append(statistics.mean(r["seconds"] for r in table.rows.values()) * 1e3)
-    print(f"designs/s with {workers} worker(s):            {spread(rates)}")
-    print(f"  scoring inside the worker [ms/design]:  {spread(inside)}")
-    if workers == 1:
-        overhead = []
-        for _ in range(args.repeats):
-            started = time.perf_counter()
-            futures = [client.submit(no_op, i, pure=False) for i in range(args.tasks)]
-            for _future in as_completed(futures):
-                pass
-            overhead.append((time.perf_counter() - started) / args.tasks * 1e3)
-        print(f"no-op task round trip, 1 worker [ms/task]: {spread(overhead)}")
-    if workers == 2:
-        outputs = []
-        for _ in range(args.repeats):
-            with tempfile.TemporaryDirectory() as folder:
-                run_study(spec, Path(folder), client)  # scores, then writes the outputs
-                started = time.perf_counter()
-                run_study(spec, Path(folder), client)  # all resumed: outputs only
-                outputs.append(time.perf_counter() - started)
-        print(f"outputs per run (table, best.yaml, png) [s]: {spread(outputs)}")
-    return [1e3 / rate for rate in rates] if workers == 1 else []
 
 
 if __name__ == "__main__":

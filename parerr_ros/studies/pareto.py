@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,19 @@ def front_rows(rows: list[dict]) -> list[dict]:
 #: Ratio of the largest to the smallest value of an objective beyond which its axis is
 #: logarithmic: a few far-off designs would otherwise squash the front into a corner.
 LOG_SPAN = 10.0
+
+
+def import_in_background() -> threading.Thread:
+    """Import matplotlib's figure and PNG writer on a daemon thread (about 1 s of imports),
+    so that a study pays for them while it waits for its workers rather than at the end."""
+
+    def imports() -> None:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+
+    thread = threading.Thread(target=imports, name="parerr-pareto-imports", daemon=True)
+    thread.start()
+    return thread
 
 
 def save_pareto_png(

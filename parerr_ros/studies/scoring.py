@@ -63,6 +63,9 @@ class ScoringSettings:
     certify: bool = False
     certify_gap: float = 0.05
     certify_seconds: float = 120.0
+    #: ``auto`` corners first, on the decisive nodes only (False: ``auto`` on every node, the
+    #: same numbers slower; the bench's check).
+    corners_first: bool = True
 
 
 def metric_names(orientation_count: int) -> list[str]:
@@ -204,7 +207,7 @@ def decisive_nodes(values: NodeValues, blocks: list[slice]) -> np.ndarray:
 def node_values(design, poses: np.ndarray, settings: ScoringSettings, blocks) -> NodeValues:
     """The per-node values of one design, as ``settings.method`` gives them (see the module
     docstring for ``auto``'s corners-first shortcut)."""
-    if settings.method != "auto" or not compiled_available():
+    if settings.method != "auto" or not settings.corners_first or not compiled_available():
         backend = select_backend(settings.method).NAME
         result = local_max_errors(
             design, poses, settings.method, settings.edge_points, backend=backend
@@ -335,6 +338,37 @@ def _nanmin(values: np.ndarray) -> float:
     return float(finite.min()) if finite.size else math.nan
 
 
+#: glibc's mallopt parameters (malloc.h) and the values a scoring process sets.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_TRIM_THRESHOLD = 256 << 20  # [bytes]: keep freed memory for the next design
+_MMAP_THRESHOLD = 32 << 20  # [bytes]: glibc's largest; a design's arrays come from the heap
+_malloc_tuned = False
+
+
+def keep_freed_memory() -> bool:
+    """Let this process reuse the memory of the last design's arrays (glibc only).
+
+    Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which also freezes glibc's
+    mmap threshold at 128 kB: each design's arrays of a few hundred kB (9250 nodes) were then
+    mapped and unmapped anew, about 360 page faults per design inside a worker against 4 in a
+    plain process. Set on the first task, so it holds on any cluster (``--scheduler`` too).
+    Returns whether the settings were applied.
+    """
+    global _malloc_tuned
+    if _malloc_tuned:
+        return True
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        applied = libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD) == 1
+        applied &= libc.mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD) == 1
+    except (OSError, AttributeError):  # not glibc: its defaults stand
+        applied = False
+    _malloc_tuned = True
+    return applied
+
+
 def score_batch(batch: list[tuple[str, dict, dict]], settings: ScoringSettings) -> list[dict]:
     """Score designs ``(design_id, parameter values, mapping)``; one row each, never raises.
 
@@ -343,6 +377,7 @@ def score_batch(batch: list[tuple[str, dict, dict]], settings: ScoringSettings) 
     one task per worker thread.
     """
     os.environ.setdefault("PARERR_THREADS", "1")
+    keep_freed_memory()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     rows = []
     for identifier, values, mapping in batch:

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .params import base_values, design_id
-from .pareto import front_rows, save_pareto_png
+from .pareto import front_rows, import_in_background, save_pareto_png
 from .report import best_row, row_summary, write_best_yaml
 from .runner import Progress, StudyRunner
 from .search import run_search
@@ -38,6 +38,7 @@ def run_study(
     """
     out = Path(out)
     started = time.perf_counter()
+    import_in_background()  # the picture's imports overlap the search
     study_hash = spec.study_hash()
     table = ResultsTable(
         out, spec.labels, len(spec.orientations), study_hash, certified=spec.certified
