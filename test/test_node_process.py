@@ -311,3 +311,65 @@ def test_ctrl_c_during_a_map_stops_cleanly(tmp_path, client):
     with AnyReader([log]) as reader:  # finalized, with the request that was in flight
         topics = {c.topic: c.msgcount for c in reader.connections}
     assert topics.get("/parerr/compute_error_map/request") == 1
+
+
+@pytest.mark.slow
+def test_map_service_certifies_the_workspace_bound(tmp_path, client, prr):
+    """A map asked with certify: the certified upper bounds are >= every value of that map and
+    of an independent map on another grid (this process, the offline function), and the
+    attained lower bounds are <= them; a negative certify_gap is refused with its field."""
+    from parerr_ros.maps import compute_error_map
+
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3prr"))
+    try:
+        client.wait_connected(process)
+        name = "/parerr/compute_error_map"
+        refused = ComputeErrorMap.Request(certify=True, certify_gap=-1.0)
+        bad = client.call(ComputeErrorMap, name, refused)
+        assert not bad.success and "certify_gap" in bad.message
+        request = ComputeErrorMap.Request(phi=0.0, resolution=0.01, method="auto", certify=True)
+        response = client.call(ComputeErrorMap, name, request, timeout=600.0)
+        # The same through the action, as `parerr call-map --certify` asks for it.
+        called = subprocess.run(
+            [str(Path(sys.executable).parent / "parerr"), "call-map", "--phi", "0"]
+            + ["--resolution", "0.01", "--method", "auto", "--certify", "--json"],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+    assert response.success, response.message
+    print(
+        f"certified in the node: position {response.certified_position_lower * 1e6:.3f}.."
+        f"{response.certified_position_upper * 1e6:.3f} um, orientation "
+        f"{math.degrees(response.certified_orientation_lower):.5f}.."
+        f"{math.degrees(response.certified_orientation_upper):.5f} deg, flagged "
+        f"{response.certified_flagged_fraction:.3%}; {response.certify_status}"
+    )
+    assert response.certify_status
+    assert called.returncode == 0, called.stderr
+    by_action = json.loads(called.stdout)["certified"]
+    # The certification is deterministic: the action's figures are the service's.
+    assert by_action["position_error"]["upper"] == response.certified_position_upper
+    assert by_action["orientation_error"]["lower"] == response.certified_orientation_lower
+    assert by_action["status"].split(" (")[0] == response.certify_status.split(" (")[0]
+    assert 0.0 <= response.certified_flagged_fraction <= 1.0
+    independent = compute_error_map(prr, 0.0, 0.0037, "auto")
+    for grid, upper, lower in (
+        (
+            (response.max_position_error, independent.max_position_error),
+            response.certified_position_upper,
+            response.certified_position_lower,
+        ),
+        (
+            (response.max_orientation_error, independent.max_orientation_error),
+            response.certified_orientation_upper,
+            response.certified_orientation_lower,
+        ),
+    ):
+        values = np.concatenate([np.asarray(g, dtype=float).ravel() for g in grid])
+        assert np.isfinite(values).sum() > 100  # the maps have OK nodes to compare with
+        assert math.isfinite(upper) and np.nanmax(values) <= upper
+        assert 0.0 < lower <= upper

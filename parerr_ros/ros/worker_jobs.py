@@ -99,8 +99,14 @@ def fill_certificate(response, certificate: dict | None):
 
 def certificate_of(bound) -> dict:
     """A :class:`~.maps.certify.CertifiedBound` as the response's certification fields."""
+    gaps_reached = max(bound.position_gap, bound.orientation_gap) <= bound.gap
     if bound.reached:
         status = f"gap {bound.gap:g} reached"
+    elif gaps_reached:  # the flagged cells (singular, unreachable...) are outside the bound
+        status = (
+            f"gap {bound.gap:g} reached outside the flagged cells "
+            f"({bound.flagged_fraction:.3%} of the area, not covered by the bound)"
+        )
     elif not bound.complete:
         status = f"budget spent before the gap {bound.gap:g} was reached"
     else:
