@@ -48,7 +48,7 @@ MSG_SOURCES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv msg_defs/action/
 PKG_SOURCES := setup.py setup.cfg package.xml resource/parerr_ros \
                $(wildcard config/*.yaml config/robots/*.yaml) tools/install_data_files.py
 
-.PHONY: setup lint test test-fast run bench clean distclean help print-kernel-sources
+.PHONY: setup lint test test-fast run bench bench-quick clean distclean help print-kernel-sources
 
 setup: $(VENV)/.stamp-pkg $(VENV)/.stamp-msgs $(VENV)/.stamp-kernel
 
@@ -59,7 +59,8 @@ help:
 	@echo "make test       setup + lint + pytest -q test"
 	@echo "make test-fast  the edit-test loop (< 1 min, no lint): tests not marked process, compile or slow"
 	@echo "make run        parerr_node on config/parerr.yaml with a demo publisher (log: out/demo-$(ROS_DISTRO).mcap)"
-	@echo "make bench      bench/run.py"
+	@echo "make bench      bench/run.py, node soak and capacity, service gaps, studies (<= 10 min)"
+	@echo "make bench-quick  bench/run.py --quick and bench/study_bench.py --quick (<= 2 min)"
 	@echo "make clean      remove build/ and out/;  make distclean: also every .venv-<distro>/"
 
 $(VENV)/.stamp-venv:
@@ -143,17 +144,31 @@ run: setup
 	    $(VENV)/bin/parerr demo --params config/parerr.yaml --log out/demo-$(ROS_DISTRO).mcap
 
 # Core throughput/latency/memory against fair baselines (scalar fsolve, plain numpy, the previous
-# kernel), end-to-end parerr map/pose processes, then the node's 1 kHz soak (60 s),
-# then design studies on Dask (designs/s with 1 and 2 workers, overhead per task).
-# Every target is attempted (make -k style), and bench fails if any missed its target.
+# kernel), end-to-end parerr map/pose processes, then the node's 1 kHz soak (5 runs of 30 s) and
+# capacity, the services' gaps, then design studies on Dask (one design stage by stage, designs/s
+# in-process and with 1 and 2 workers, the shipped study against a 0.5 mm map process).
+# Every target is attempted (make -k style), and bench fails if any missed its target; each
+# part's wall time is printed after it (the whole bench is meant to take <= 10 minutes).
 ROS_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID)
 bench: setup
-	status=0; \
-	$(PY) bench/run.py || status=1; \
-	$(ROS_ENV) $(PY) bench/node_soak.py soak --runs 5 --rate 1000 --seconds 60 || status=1; \
-	$(ROS_ENV) $(PY) bench/node_soak.py capacity --rates 1000,2000,3000,4000 --seconds 20 || status=1; \
-	$(ROS_ENV) $(PY) bench/service_gaps.py --runs 3 || status=1; \
-	$(PY) bench/study_bench.py || status=1; \
+	status=0; start=$$(date +%s); t=$$start; \
+	part() { now=$$(date +%s); echo "[bench] $$1: $$((now - t)) s"; t=$$now; }; \
+	$(PY) bench/run.py --runs 3 || status=1; part bench/run.py; \
+	$(ROS_ENV) $(PY) bench/node_soak.py soak --runs 5 --rate 1000 --seconds 30 || status=1; part soak; \
+	$(ROS_ENV) $(PY) bench/node_soak.py capacity --rates 1000,2000,3000,4000 --seconds 15 || status=1; \
+	part capacity; \
+	$(ROS_ENV) $(PY) bench/service_gaps.py --runs 3 || status=1; part service_gaps; \
+	$(PY) bench/study_bench.py --study-runs 2 || status=1; part study_bench; \
+	echo "[bench] total $$(( $$(date +%s) - start )) s, exit status $$status"; \
+	exit $$status
+
+# The edit-measure loop (<= 2 minutes): the core's figures with fewer runs and samples, and the
+# studies' (one design stage by stage, designs/s, one run of the shipped study). Same exit rule.
+bench-quick: setup
+	status=0; start=$$(date +%s); \
+	$(PY) bench/run.py --quick || status=1; \
+	$(PY) bench/study_bench.py --quick || status=1; \
+	echo "[bench-quick] total $$(( $$(date +%s) - start )) s, exit status $$status"; \
 	exit $$status
 
 clean:

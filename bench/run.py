@@ -21,6 +21,11 @@ map >= 10x the fsolve baseline's corner throughput; single-pose latency <= 50 us
 >= 1,000,000 poses under 1 GB.
 
     .venv-jazzy/bin/python bench/run.py [--quick] [--runs N]
+
+``--quick`` (``make bench-quick``, the edit-measure loop): 2 runs per figure, smaller samples,
+the edge maps at 2 mm, and the end-to-end figure as the ``parerr map`` process alone (the
+plain-numpy reference process and the instrumented phases, about 30 s, only in the full
+bench, which alone checks the end-to-end ratio).
 """
 
 from __future__ import annotations
@@ -68,6 +73,7 @@ ROBOTS = ("paper-3rpr", "paper-3prr")
 PHI = 0.0
 STEP = 0.5e-3  # [m], corner maps
 EDGE_STEP = 1e-3  # [m], edge maps
+QUICK_EDGE_STEP = 2e-3  # [m], edge maps with --quick
 EDGE_POINTS = 21
 
 KERNEL_RATIO_TARGET = 3.0  # compiled corners vs the frozen previous kernel
@@ -256,7 +262,10 @@ def bench_robot(name: str, quick: bool, runs: int, executor) -> None:
     solves = 8 + 12 * (EDGE_POINTS - 2)
     if compiled_available():
         seconds, edge_map = best_time(
-            lambda: compute_error_map(design, PHI, EDGE_STEP, "edges", EDGE_POINTS), repeats
+            lambda: compute_error_map(
+                design, PHI, QUICK_EDGE_STEP if quick else EDGE_STEP, "edges", EDGE_POINTS
+            ),
+            repeats,
         )
         inside = int((edge_map.status != 255).sum())
         edge_rate, what = inside / seconds, f"map of {inside:,} poses in {seconds:.3f} s (best)"
@@ -346,6 +355,20 @@ def bench_robot(name: str, quick: bool, runs: int, executor) -> None:
         )
 
 
+def quick_map_process(name: str, scratch: Path) -> None:
+    """--quick: the wall time of one ``parerr map --method corners`` (0.5 mm) process alone."""
+    from processes import parerr_command, process_seconds
+
+    command = [*parerr_command(), "map", "--robot", name, "--phi-deg", "0", "--method"]
+    command += ["corners", "--step", str(STEP), "--out", str(scratch / name), "--json"]
+    seconds, _ = process_seconds(command)
+    report(
+        "e2e",
+        f"{name}: parerr map --method corners --step {STEP * 1e3:g} mm: {seconds:.2f} s wall "
+        f"(1 run; --quick: no reference process, the ratio is checked by the full bench)",
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer runs and samples")
@@ -373,7 +396,10 @@ def main() -> int:
             bench_robot(name, args.quick, runs, executor)
     with tempfile.TemporaryDirectory(prefix="parerr-bench-") as scratch:
         for name in ROBOTS:
-            bench_end_to_end(name, max(1, runs // 2 + 1) if not args.quick else 1, Path(scratch))
+            if args.quick:
+                quick_map_process(name, Path(scratch))
+            else:
+                bench_end_to_end(name, max(1, runs // 2 + 1), Path(scratch))
     bench_memory()
     total = time.perf_counter() - started
     if failures:
