@@ -1,5 +1,5 @@
 # parerr build/test entry points.  Everything runs from a per-distribution project
-# venv (.venv-<distro>) holding ROS 2 from PyPI wheels (see docs: ros-wheels.md) --
+# venv (.venv-<distro>) holding ROS 2 from PyPI wheels (see docs/ros-distributions.md) --
 # no system ROS install is needed.  `make` == `make setup`.
 #
 # One switch selects the ROS 2 distribution of every target:
@@ -141,7 +141,7 @@ test-fast: setup
 # The main job: parerr_node on the default params file, fed by a short demo publisher.
 run: setup
 	ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE) ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) \
-	    $(VENV)/bin/parerr demo --params config/parerr.yaml --log out/demo-$(ROS_DISTRO).mcap
+	    $(VENV)/bin/parerr demo --params config/parerr.yaml --log out/demo-$(ROS_DISTRO).mcap --force
 
 # Core throughput/latency/memory against fair baselines (scalar fsolve, plain numpy, the previous
 # kernel), end-to-end parerr map/pose processes, then the node's 1 kHz soak (5 runs of 30 s) and

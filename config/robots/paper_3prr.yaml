@@ -1,4 +1,4 @@
-# 3-PRR precision stage (Briot & Bonev, section IV.B; conventions in shared/docs/robots.md).
+# 3-PRR precision stage (Briot & Bonev, section IV.B; conventions in docs/designs.md).
 # Leg angles alpha_i = 210, 330, 90 degrees; guides tangent to the 0.35 m circle at
 # A_i = 0.35 m * e_i with direction u_i = t_i = (-sin alpha_i, cos alpha_i); slider
 # B_i = A_i + q_i u_i [m]; C_i = P + R(phi) c_i with c_i = 0.1 m * e_i; |B_i C_i| = 0.4 m.

@@ -1,5 +1,5 @@
 # 3-RPR with actuated base revolute joints: the planar projection of PAMINSA (Briot & Bonev,
-# section IV.A; conventions in shared/docs/robots.md).
+# section IV.A; conventions in docs/designs.md).
 # Leg angles alpha_i = 210, 330, 90 degrees; A_i = 0.35 m * e_i, b_i = 0.1 m * e_i with
 # e_i = (cos alpha_i, sin alpha_i). q_i = direction angle of A_i -> B_i [rad].
 name: paper-3rpr
