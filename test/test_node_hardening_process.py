@@ -172,6 +172,10 @@ def test_strict_false_turns_the_refusals_into_warnings_and_the_node_starts(tmp_p
     assert process.returncode in (0, 130), "".join(lines) + rest  # 130: SIGINT before the spin
     assert lines[0].startswith("parerr_node: warning: params file") and "no entry" in lines[0]
     assert "paper-3prr" in lines[-1]  # the defaults: the file's entry was not for this node
+    # The name the checks match entries against is the node's real name.
+    from parerr_ros.ros.parameters import NODE_NAME
+
+    assert f"[{NODE_NAME}]:" in lines[-1]
 
 
 def test_a_wildcard_entry_with_other_nodes_parameters_is_only_warned_about(tmp_path):
