@@ -24,7 +24,7 @@ class _StreamClient:
     """A test node publishing commanded poses at a steady rate and counting the answers (raw,
     so that a 1 kHz stream costs it little) and the node's ``poses dropped`` on /diagnostics."""
 
-    def __init__(self):
+    def __init__(self, publishers: int = 1):
         import threading
 
         import rclpy
@@ -43,7 +43,11 @@ class _StreamClient:
             PoseError, "/parerr/pose_error", self._on_answer, 10_000, raw=True
         )
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
-        self.publisher = self.node.create_publisher(PoseStamped, "/commanded_pose", 1000)
+        # Each publisher is its own DDS writer, with its own sequence numbers.
+        self.publishers = [
+            self.node.create_publisher(PoseStamped, "/commanded_pose", 1000)
+            for _ in range(publishers)
+        ]
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -69,18 +73,20 @@ class _StreamClient:
         rclpy.shutdown(context=self.context)
 
 
-def test_poses_lost_while_the_node_is_stopped_are_the_ones_counted(tmp_path):
-    """A 1 kHz stream; the node process SIGSTOPped for 2.5 s, then SIGCONTed: the poses sent
-    and never answered equal ``poses dropped`` on /diagnostics, exactly."""
+@pytest.mark.parametrize("publishers", [1, 3])
+def test_poses_lost_while_the_node_is_stopped_are_the_ones_counted(tmp_path, publishers):
+    """A 1 kHz stream (from one publisher, or three in turn: on Jazzy, without their GIDs, the
+    sequence numbers interleave); the node process SIGSTOPped for 2.5 s, then SIGCONTed: the
+    poses sent and never answered equal ``poses dropped`` on /diagnostics, exactly."""
     params = write_params(
         tmp_path / "params.yaml", robot="paper-3prr", qos_depth=100, diagnostics_period=0.25
     )
     process = _node("--ros-args", "--params-file", str(params))
-    client = _StreamClient()
+    client = _StreamClient(publishers)
     try:
         wait_until(
             lambda: (
-                client.publisher.get_subscription_count() > 0
+                all(publisher.get_subscription_count() > 0 for publisher in client.publishers)
                 and client.node.count_publishers("/parerr/pose_error") > 0
                 and client.dropped_reported is not None
             ),
@@ -101,7 +107,8 @@ def test_poses_lost_while_the_node_is_stopped_are_the_ones_counted(tmp_path):
                 stopped_at = -1.0
             attempts += 1
             try:
-                client.publisher.publish(pose_stamped(0.0, 0.0, 0.0, stamp_ns=sent + 1))
+                publisher = client.publishers[attempts % publishers]
+                publisher.publish(pose_stamped(0.0, 0.0, 0.0, stamp_ns=sent + 1))
             except RCLError:  # Kilted's writer refuses while its history waits for the reader
                 pass
             else:
