@@ -77,9 +77,22 @@ def test_issue_case_converges_to_the_tracked_closed_form(method, backend):
     position, orientation = pose_errors(tracked[None], POSE[None])
     if method == "corners":
         position, orientation = position[:, :8], orientation[:, :8]
-    if method == "exhaustive":  # searches the whole box: at least the edge maxima
+    if method in ("exhaustive", "auto"):
+        # exhaustive searches the whole box, auto refines the edge samples into the edges'
+        # maxima: at least the sampled maxima, and attained where they say (tracked closed form)
         assert result["max_position_error"] >= position.max() * (1 - 1e-12)
         assert result["max_orientation_error"] >= orientation.max() * (1 - 1e-12)
+        if method == "auto":
+            worst = np.array(
+                [result["position_worst_joint_errors"], result["orientation_worst_joint_errors"]]
+            )
+            at_worst = _tracked_closed_form(design, POSE, worst / design.eps)
+            attained, _ = pose_errors(at_worst[None], POSE[None])
+            _, attained_orientation = pose_errors(at_worst[None], POSE[None])
+            assert attained[0, 0] == pytest.approx(result["max_position_error"], rel=1e-9)
+            assert attained_orientation[0, 1] == pytest.approx(
+                result["max_orientation_error"], rel=1e-9
+            )
     else:
         assert result["max_position_error"] == pytest.approx(position.max(), rel=1e-9)
         assert result["max_orientation_error"] == pytest.approx(orientation.max(), rel=1e-9)
