@@ -6,16 +6,19 @@ in-process and on Dask with 1 and 2 workers, and the shipped study end to end ag
 Workload: the shipped study config/studies/paper_3prr.yaml (3-PRR, triangle of circumradius
 0.3 m at phi = 0 and 10 deg, 5 mm grid: 9250 poses per design, method auto).
 
-1. One design, stage by stage (thread CPU time, so a loaded machine disturbs it less than the
-   wall), in this process and inside a Dask worker: the grid and mask (once per workspace now),
-   the corner kernel (inverse kinematics and the 8 corner solves of every node), ``auto`` on
-   the decisive nodes (its conditions, edges and edge refinement where they fire), the
-   reductions, the task's transfer (pickled sizes and times), and for comparison ``auto`` on
-   every node (the scoring before #23). Dask's overhead: the round trip of a no-op task.
-2. Designs/s on --designs Sobol designs of the study's five parameters: in this process
-   (score_batch, one thread) and through StudyRunner.evaluate (tasks of several designs
-   spread over the workers, rows streamed to Parquet) on a running LocalCluster of 1 and 2
-   single-threaded worker processes. Every figure --repeats times: median (min, max).
+Section 3 runs first (its table provides the designs of 1 and 2).
+
+1. One design of the study, stage by stage (thread CPU time, so a loaded machine disturbs it
+   less than the wall), in this process and inside a Dask worker: the grid and mask (once per
+   workspace now), the corner kernel (inverse kinematics and the 8 corner solves of every
+   node), ``auto`` on the decisive nodes (its conditions, edges and edge refinement where they
+   fire), the reductions, the task's transfer (pickled sizes and times), and for comparison
+   ``auto`` on every node (the scoring before #23). Dask's overhead: a no-op task's round trip.
+2. Designs/s on --designs designs drawn from the study's own table (what the optimizer really
+   scores, seed 0): in this process (score_batch, one thread) and through
+   StudyRunner.evaluate (tasks of several designs spread over the workers, rows streamed to
+   Parquet) on a running LocalCluster of 1 and 2 single-threaded worker processes. Every
+   figure --repeats times: median (min, max).
 3. ``parerr study config/studies/paper_3prr.yaml`` as a process (default LocalCluster, cluster
    start and outputs included), interleaved with ``parerr map --robot paper-3prr --method
    corners --step 0.0005`` processes. Targets: <= 30 s wall, >= 128 designs/s, <= 40x the map
@@ -25,13 +28,13 @@ Workload: the shipped study config/studies/paper_3prr.yaml (3-PRR, triangle of c
 Exit status 1 when a target is missed or a check fails. ``--quick`` (``make bench-quick``):
 fewer designs and repeats, one study run.
 
-    .venv-jazzy/bin/python bench/study_bench.py [--quick] [--designs 64] [--repeats 3]
+    .venv-jazzy/bin/python bench/study_bench.py [--quick] [--designs 128] [--repeats 3]
+        [--study-runs 3] [--check 20]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -54,7 +57,6 @@ from parerr_ros.accuracy import design_from_mapping, local_max_errors  # noqa: E
 from parerr_ros.studies import load_study, scoring  # noqa: E402
 from parerr_ros.studies.params import candidate_mapping  # noqa: E402
 from parerr_ros.studies.runner import SPREAD, StudyRunner, dask_client  # noqa: E402
-from parerr_ros.studies.search import qmc_value_sets  # noqa: E402
 from parerr_ros.studies.table import ResultsTable  # noqa: E402
 
 SPEC = HERE.parent / "config" / "studies" / "paper_3prr.yaml"
@@ -70,15 +72,6 @@ def load_text() -> str:
 
 def no_op(index: int) -> int:
     return index
-
-
-def sobol_spec(designs: int):
-    """The shipped study with a Sobol search of ``designs`` designs and no base design."""
-    spec = load_study(SPEC)
-    search = dataclasses.replace(
-        spec.search, strategy="sobol", samples=designs, include_base=False, seed=7
-    )
-    return dataclasses.replace(spec, search=search)
 
 
 def stages(batch, settings, repeats: int) -> dict[str, list[float]]:
@@ -220,8 +213,9 @@ def parerr_command() -> list[str]:
     return [sys.executable, "-c", "from parerr_ros.cli import run; run()"]
 
 
-def bench_study(runs: int, check: int, scratch: Path) -> None:
-    """Section 3: the shipped study as a process against a 0.5 mm corners map process."""
+def bench_study(runs: int, check: int, scratch: Path) -> Path:
+    """Section 3: the shipped study as a process against a 0.5 mm corners map process.
+    Returns the last run's output folder."""
     study_walls, map_walls, rates, loads = [], [], [], []
     out = None
     for run in range(runs):
@@ -271,6 +265,7 @@ def bench_study(runs: int, check: int, scratch: Path) -> None:
         float(np.median(ratios)) <= STUDY_MAP_RATIO_TARGET,
     )
     check_table(out, check)
+    return out
 
 
 def check_table(out: Path, count: int) -> None:
@@ -306,37 +301,47 @@ def check_table(out: Path, count: int) -> None:
     )
 
 
+def study_designs(out: Path, count: int) -> list[dict[str, float]]:
+    """``count`` designs drawn (seed 0) from the shipped study's own table: the designs a study
+    really scores (the optimizer's population), not uniform samples of the box."""
+    import pyarrow.parquet as pq
+
+    spec = load_study(SPEC)
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    pick = np.random.default_rng(0).choice(len(rows), size=min(count, len(rows)), replace=False)
+    return [{label: rows[i][label] for label in spec.labels} for i in sorted(pick)]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer designs, repeats, runs")
-    parser.add_argument("--designs", type=int, default=None, help="Sobol designs per rate run")
+    parser.add_argument("--designs", type=int, default=None, help="designs per rate run")
     parser.add_argument("--repeats", type=int, default=None, help="runs per rate figure")
     parser.add_argument("--study-runs", type=int, default=None, help="shipped-study processes")
     parser.add_argument("--check", type=int, default=None, help="table rows checked")
     args = parser.parse_args()
-    designs = args.designs or (16 if args.quick else 64)
+    designs = args.designs or (32 if args.quick else 128)
     repeats = args.repeats or (2 if args.quick else 3)
     study_runs = args.study_runs or (1 if args.quick else 3)
     check = args.check or (5 if args.quick else 20)
 
     os.environ["PARERR_THREADS"] = "1"
     started = time.perf_counter()
-    spec = sobol_spec(designs)
+    spec = load_study(SPEC)
     settings = scoring.ScoringSettings(spec.orientations, spec.step, spec.method)
-    value_sets = qmc_value_sets(spec)
-    batch = [(f"d{i}", v, candidate_mapping(spec, v)) for i, v in enumerate(value_sets)]
-    scoring.score_batch(batch[:2], settings)  # warm-up (kernel cache loads)
     report(
         "machine",
-        f"{len(os.sched_getaffinity(0))} cores usable; workload {spec.name}, 5 mm grid, "
-        f"{scoring.cached_required_poses(design_from_mapping(batch[0][2]), settings).shape[0]} "
+        f"{len(os.sched_getaffinity(0))} cores usable; workload {spec.name}, 5 mm grid, 9250 "
         f"poses per design, method {spec.method}; {load_text()}",
     )
-    with dask_client(workers=1) as client:
-        bench_stages(batch[: 3 if args.quick else 8], settings, 2 if args.quick else 3, client)
-    bench_rates(spec, batch, settings, value_sets, repeats)
     with tempfile.TemporaryDirectory(prefix="parerr-study-bench-") as scratch:
-        bench_study(study_runs, check, Path(scratch))
+        out = bench_study(study_runs, check, Path(scratch))
+        value_sets = study_designs(out, designs)
+    batch = [(f"d{i}", v, candidate_mapping(spec, v)) for i, v in enumerate(value_sets)]
+    scoring.score_batch(batch[:2], settings)  # warm-up (kernel cache loads)
+    with dask_client(workers=1) as client:
+        bench_stages(batch[: 4 if args.quick else 8], settings, 2 if args.quick else 3, client)
+    bench_rates(spec, batch, settings, value_sets, repeats)
     total = time.perf_counter() - started
     if failures:
         report("summary", f"{len(failures)} target(s) missed in {total:.0f} s:")
