@@ -361,7 +361,7 @@ def test_zstd_log_describes_itself_and_every_channel_decodes(tmp_path, prr):
         result = sent.result().get_result_async()
         wait_until(result.done, timeout=120.0)
         assert result.result().result.success
-        time.sleep(0.5)  # the sender thread logs the answers after sending them
+        # No wait here: closing the node sends and logs what its reply thread still holds.
     finally:
         harness.close()
 

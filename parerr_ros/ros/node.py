@@ -166,13 +166,8 @@ class AccuracyNode(Node):
         self.log_session.write(self.diagnostics_publisher.topic_name, array)
 
     def close(self) -> None:
-        """Finalize the MCAP log and stop the worker (idempotent; also after a start-up that
+        """Stop the workers and finalize the MCAP log (idempotent; also after a start-up that
         stopped half-way)."""
-        log = getattr(self, "log_session", None)
-        if log is not None:
-            failure = log.close()
-            if failure:
-                self.get_logger().error(failure)
         path_check = getattr(self, "path_check", None)
         if path_check is not None:  # before the worker its goals use
             path_check.close()
@@ -180,5 +175,10 @@ class AccuracyNode(Node):
         if map_action is not None:
             map_action.close()
         services = getattr(self, "map_and_batch", None)
-        if services is not None:
+        if services is not None:  # before the log: its reply thread logs the last maps
             services.close()
+        log = getattr(self, "log_session", None)
+        if log is not None:
+            failure = log.close()
+            if failure:
+                self.get_logger().error(failure)
