@@ -36,17 +36,17 @@ from parerr_ros.accuracy.workspace import grid_points
 NODE_STATUSES = tuple(status.name.lower() for status in Status)
 
 #: Relative agreement assumed between the vectorized corner kernel's maxima and ``auto``'s
-#: corner maxima (the two Newton paths stop at different last bits: measured within 2.3e-11
-#: relative on 300 designs of the shipped study, 9250 nodes each).
+#: corner maxima (the two Newton paths stop at different last bits: measured within 2.0e-11
+#: relative on 200 designs of the shipped study's table, 9250 nodes each).
 CORNER_AGREEMENT = 1e-9
 #: Absolute agreement assumed between the two kernels' Type 2 measures [1] (a nearly
 #: singular node's measure is a difference of products: measured within 8e-17).
 MEASURE_AGREEMENT = 1e-12
 #: Largest relative amount by which ``auto``'s value at a node is assumed to exceed its corner
-#: maximum (where its conditions send it to the edges). Measured: at most 2.3e-11 over the
-#: 3665 edge nodes of those 300 designs. Each decisive node checks the assumption on itself:
-#: a node beyond it (or a status that differs) makes the design fall back to ``auto`` on
-#: every node.
+#: maximum (where its conditions send it to the edges). Measured: at most 4.9e-11 over the
+#: 4212 edge nodes of those 200 designs (exact edge maxima included). Each decisive node
+#: checks the assumption on itself: a node beyond it (or a status that differs) makes the
+#: design fall back to ``auto`` on every node.
 EDGE_EXCESS = 1e-3
 
 

@@ -47,7 +47,8 @@ YAML layout (``config/studies/paper_3prr.yaml`` is a full example)::
       popsize: 10                   # optimize: population = popsize * number of parameters
       tol: 0.01                     # optimize: relative convergence tolerance
       include_base: true            # also score the base design itself (default true)
-    batch_size: 4                   # designs per Dask task (the optimizer sends 1 per task)
+    batch_size: 4                   # designs per Dask task for grid / sobol / lhs (the optimizer
+                                    # spreads each generation: ~3 tasks per worker thread)
 """
 
 from __future__ import annotations
