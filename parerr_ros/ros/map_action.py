@@ -28,7 +28,6 @@ from rclpy.node import Node
 
 from parerr_msgs.action import ComputeErrorMap
 
-from . import conversions
 from .worker_jobs import (
     MapCanceledError,
     MapProgress,
@@ -214,8 +213,7 @@ class ErrorMapAction:
         finally:
             with self._lock:
                 self._running_job = 0
-        conversions.fill_map_response(result, reply.error_map)
-        reply.fill_certificate(result)
+        reply.fill(result)
         self._node.get_logger().info(f"error map done: {result.message}")
         goal_handle.succeed()
         return reply

@@ -109,9 +109,11 @@ def batch_request_problems(request, settings, method: str) -> list[str]:
 
 def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
     """The latched map topics' messages: name -> (Image, Float64MultiArray)."""
+    fields = reply.fields
+    rows, columns = fields["height"], fields["width"]
     grids = {
-        "position": (reply.error_map.max_position_error, "m"),
-        "orientation": (reply.error_map.max_orientation_error, "rad"),
+        "position": (fields["max_position_error"], "m"),
+        "orientation": (fields["max_orientation_error"], "rad"),
     }
     messages = {}
     for name, (grid, unit) in grids.items():
@@ -122,12 +124,12 @@ def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
         image.data = array.array("B", pixels)  # array.array: copied, not checked per element
         raw = Float64MultiArray()
         raw.layout.dim = [
-            MultiArrayDimension(label="rows: y [m] upward", size=grid.shape[0], stride=grid.size),
+            MultiArrayDimension(label="rows: y [m] upward", size=rows, stride=rows * columns),
             MultiArrayDimension(
-                label=f"columns: x [m]; values [{unit}]", size=grid.shape[1], stride=grid.shape[1]
+                label=f"columns: x [m]; values [{unit}]", size=columns, stride=columns
             ),
         ]
-        raw.data = conversions.float_array(grid)
+        raw.data = grid  # the response's array.array, row-major (shared, never changed)
         messages[name] = (image, raw)
     return messages
 
@@ -317,7 +319,6 @@ class MapAndBatchServices:
         reply = await self._in_worker(
             map_in_worker, settings.design, request.phi, step, method, settings.edge_points, 0, gap
         )
-        conversions.fill_map_response(response, reply.error_map)
-        reply.fill_certificate(response)
+        reply.fill(response)
         self._logger.info(f"error map done: {response.message}")
         return reply

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..accuracy import PoseErrors, RobotDesign, local_max_errors
-from ..maps import ErrorMap, compute_error_map
+from ..maps import compute_error_map
 from ..maps.error_map import CHUNK_POSES
 from . import workers
 
@@ -76,15 +76,20 @@ def certify_gap_problems(request) -> list[str]:
 
 @dataclass
 class MapReply:
-    """A map and its two colour images (rgb8 rows, north up), built in the worker, and its
-    certified bound when one was asked for (response field name -> value, SI units)."""
+    """A map as the worker hands it over: the ``ComputeErrorMap`` response's fields (grids as
+    ``array.array``, the summary), its two colour images (rgb8 rows, north up) and its
+    certified bound when one was asked for (response field name -> value, SI units). All of
+    it is built in the worker, so the executor thread only assigns it."""
 
-    error_map: ErrorMap
+    fields: dict
     images: dict[str, tuple[int, int, bytes]]  # name -> (height, width, rgb8 bytes)
     certificate: dict | None = None
 
-    def fill_certificate(self, response):
-        """Assign the certification fields of a ``ComputeErrorMap`` response or result."""
+    def fill(self, response):
+        """Assign the map and certification fields to a ``ComputeErrorMap`` response or
+        result (``array.array`` values are taken as they are)."""
+        for name, value in self.fields.items():
+            setattr(response, name, value)
         return fill_certificate(response, self.certificate)
 
 
@@ -203,6 +208,12 @@ def map_in_worker(
         )
     else:
         error_map = compute_error_map(design, phi, step, method, edge_points)
+    from types import SimpleNamespace
+
+    from . import conversions  # here: message packages only in a worker that makes maps
+
+    fields = SimpleNamespace()
+    conversions.fill_map_response(fields, error_map)
     images = {}
     for name, grid, cmap in (
         ("position", error_map.max_position_error, "viridis"),
@@ -213,7 +224,7 @@ def map_in_worker(
     certificate = None
     if certify_gap is not None:
         certificate = certificate_of(_certify(design, phi, certify_gap, job_id))
-    return MapReply(error_map, images, certificate)
+    return MapReply(vars(fields), images, certificate)
 
 
 def _certify(design: RobotDesign, phi: float, gap: float, job_id: int):
