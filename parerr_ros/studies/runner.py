@@ -21,8 +21,8 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 
-from .params import candidate_mapping, design_id
-from .scoring import ScoringSettings, judge, score_batch
+from .params import design_id
+from .scoring import CandidateBatch, ScoringSettings, judge, score_candidates
 from .table import ResultsTable
 
 #: ``batch_size`` that spreads a call's designs over the cluster's worker threads.
@@ -199,14 +199,14 @@ class StudyRunner:
     def _run(self, items: list[tuple[str, dict]], batch_size: int) -> None:
         from distributed import as_completed
 
-        batches = []
-        for start in range(0, len(items), batch_size):
-            chunk = items[start : start + batch_size]
-            batches.append([(i, v, candidate_mapping(self.spec, v)) for i, v in chunk])
+        batches = [
+            CandidateBatch(self.spec, items[start : start + batch_size])
+            for start in range(0, len(items), batch_size)
+        ]
         if self.progress:
             self.progress.add_total(len(items))
         futures = {
-            self.client.submit(score_batch, batch, self.settings, pure=False): batch
+            self.client.submit(score_candidates, batch, self.settings, pure=False): batch
             for batch in batches
         }
         try:
@@ -218,7 +218,7 @@ class StudyRunner:
                     reason = f"task failed: {type(error).__name__}: {error}"
                     rows = [
                         {"design_id": i, **v, "status": "failed", "reason": reason}
-                        for i, v, _ in batch
+                        for i, v in batch.items
                     ]
                 for row in rows:
                     row["feasible"], text = self.judge(row)

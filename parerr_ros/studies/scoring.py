@@ -397,6 +397,52 @@ def score_batch(batch: list[tuple[str, dict, dict]], settings: ScoringSettings) 
     return rows
 
 
+class CandidateBatch:
+    """One task's designs as ``(design_id, parameter values)`` with their study spec; the task
+    builds the design mappings itself (:func:`score_candidates`).
+
+    An opaque object rather than a list of mappings: Dask walks every list, tuple and dict of a
+    task's arguments looking for futures (about 280,000 objects over the shipped study), and
+    the main process no longer deep-copies the base design for every candidate.
+    """
+
+    __slots__ = ("items", "spec")
+
+    def __init__(self, spec, items: list[tuple[str, dict[str, float]]]) -> None:
+        self.spec = spec
+        self.items = items
+
+    def __getstate__(self):
+        return self.spec, self.items
+
+    def __setstate__(self, state) -> None:
+        self.spec, self.items = state
+
+
+def score_candidates(batch: CandidateBatch, settings: ScoringSettings) -> list[dict]:
+    """:func:`score_batch` of a :class:`CandidateBatch`; one row each, never raises."""
+    from .params import candidate_mapping
+
+    rows = []
+    for identifier, values in batch.items:
+        try:
+            mapping = candidate_mapping(batch.spec, values)
+        except Exception as error:  # noqa: BLE001 - recorded, as score_batch does
+            rows.append(
+                {
+                    "design_id": identifier,
+                    **values,
+                    "status": "failed",
+                    "reason": f"candidate mapping: {type(error).__name__}: {error}",
+                    "seconds": 0.0,
+                    "worker": f"{socket.gethostname()}:{os.getpid()}",
+                }
+            )
+            continue
+        rows.extend(score_batch([(identifier, values, mapping)], settings))
+    return rows
+
+
 def judge(row: dict, constraints, labels: dict[str, str] | None = None) -> tuple[bool, str]:
     """Feasibility of a scored row under the study's constraints, with the reasons if not.
 
