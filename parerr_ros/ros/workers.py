@@ -10,7 +10,6 @@ a worker that died: the call in flight fails with ``BrokenProcessPool`` instead 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import multiprocessing
 import os
 import signal
@@ -65,26 +64,20 @@ def cancel_requested(job_id: int) -> bool:
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
-    """SIGINT ignored (process-wide) for the block, then the previous action restored exactly.
+def _sigint_blocked():
+    """SIGINT blocked in this thread for the block (the worker is spawned from it).
 
-    Done with ``sigaction`` from libc rather than :func:`signal.signal`: rclpy installs its own
-    C-level SIGINT handler (it wakes the executor), which ``signal.signal`` cannot save, and
-    restoring Python's handler in its place would leave Ctrl-C to the next executor wake-up.
+    The child inherits the blocked mask through fork and exec, so a Ctrl-C at the terminal,
+    which reaches the whole process group, never interrupts the worker; the node itself loses
+    nothing: a SIGINT that arrives meanwhile is delivered to another thread, or stays pending
+    here until the mask is restored. (Ignoring SIGINT process-wide instead, as before, threw
+    away a Ctrl-C that came during the spawn, and the node ran on.)
     """
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        previous = ctypes.create_string_buffer(256)  # >= sizeof(struct sigaction)
-        ignore = ctypes.create_string_buffer(256)  # empty mask, no flags
-        ctypes.c_void_p.from_buffer(ignore).value = 1  # sa_handler, the first member = SIG_IGN
-        changed = libc.sigaction(signal.SIGINT, ignore, previous) == 0
-    except (OSError, AttributeError):  # no libc sigaction here: spawn as it is
-        changed = False
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        if changed:
-            libc.sigaction(signal.SIGINT, previous, None)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 class ComputeWorker:
@@ -125,7 +118,7 @@ class ComputeWorker:
             initializer=_init_worker,
             initargs=(os.getpid(), self._progress_queue, self._cancel_job),
         )
-        with _sigint_ignored():
+        with _sigint_blocked():
             self._executor.submit(int)  # spawns the process
 
     def submit(self, function: Callable, *args) -> Future:
