@@ -83,7 +83,7 @@ def test_feedback_rate_and_result_equal_to_an_independent_map(server, prr):
     from parerr_ros.maps import compute_error_map
 
     feedback = []
-    handle = send(server, feedback, "A", phi=0.1, resolution=0.0015, method="edges")
+    handle = send(server, feedback, "A", phi=0.1, resolution=0.0007, method="edges")
     outcome = wait(handle.get_result_async())
     assert outcome.status == GoalStatus.STATUS_SUCCEEDED
     result = outcome.result
@@ -102,7 +102,7 @@ def test_feedback_rate_and_result_equal_to_an_independent_map(server, prr):
     worst = [f.worst_position_error for _, f in running if not math.isnan(f.worst_position_error)]
     assert worst and max(worst) <= result.max_position_error_value
     # Same grid as an independent map (the offline function, not the node's code path).
-    expected = compute_error_map(prr, 0.1, 0.0015, "edges", 21)
+    expected = compute_error_map(prr, 0.1, 0.0007, "edges", 21)
     got = np.asarray(result.max_position_error).reshape(expected.max_position_error.shape)
     np.testing.assert_allclose(got, expected.max_position_error, rtol=1e-12, equal_nan=True)
     assert np.array_equal(np.asarray(result.status), expected.status.reshape(-1))
