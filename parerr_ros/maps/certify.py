@@ -334,6 +334,21 @@ def _select(results, mask) -> dict:
     return {name: values[mask] for name, values in merged.items()}
 
 
+def _unproven(count: int):
+    """Placeholder bounds of ``count`` leaves that were not evaluated (budget spent)."""
+    from types import SimpleNamespace
+
+    nan1, nan3 = np.full(count, np.nan), np.full((count, 3), np.nan)
+    return SimpleNamespace(
+        reason=np.full(count, CellReason.NOT_PROVEN, dtype=np.int8),
+        position=nan1,
+        orientation=nan1,
+        centre_error=nan3,
+        box_radius=nan3,
+        enclosure_radius=nan3,
+    )
+
+
 def _merge(parts: list[dict]) -> dict:
     return {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
 
@@ -476,12 +491,18 @@ def certify(
             reason = np.empty(leaf_cell.size, dtype=np.int8)
             results = []
             for start in range(0, leaf_cell.size, BATCH):
+                if time.monotonic() - started > max_seconds:
+                    reason[start:] = CellReason.NOT_PROVEN  # not evaluated: not proven
+                    break
                 part = slice(start, start + BATCH)
                 bounds = item_bounds(
                     design, pending[leaf_cell[part]], leaf_lo[part] * eps, leaf_hi[part] * eps
                 )
                 reason[part] = bounds.reason
                 results.append(bounds)
+            solved = sum(len(b.reason) for b in results)
+            if solved < leaf_cell.size:  # stopped by the budget: the rest is not proven
+                results.append(_unproven(leaf_cell.size - solved))
             evaluated += leaf_cell.size
             good = reason == 0
             proven_leaves.append(
