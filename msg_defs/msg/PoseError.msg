@@ -15,7 +15,7 @@ float64 max_orientation_error   # local maximum of |phi - phi0| over the box [ra
 uint8 status                # one of STATUS_*
 string status_detail        # human-readable reason when status != STATUS_OK
 string method               # method and reason, e.g. "auto: position=corners; orientation=edges(parallel wrenches 1-2)"
-string position_method      # "corners", "edges" or "exhaustive": how max_position_error was obtained
+string position_method      # "corners", "edges", "edges_refined" (auto: the edge maxima) or "exhaustive": how max_position_error was obtained
 string orientation_method   # same for max_orientation_error
 float64[3] nominal_joints               # active-joint values at the nominal pose [rad or m per joint type]
 float64[3] position_worst_joint_errors  # joint-error vector dq attaining max_position_error [rad or m]

@@ -57,6 +57,10 @@ MAX_WAITING_JOBS = 32
 #: A batch with more poses than this is refused (the limit ComputePoseErrors.srv states); its
 #: reply is columnar, built in the worker, so the executor thread only copies flat arrays.
 MAX_BATCH_POSES = 1_000_000
+#: Most poses of one ``exhaustive`` map or batch: the independent check runs at about 47 ms per
+#: pose on this project's 2-core machine, so this is about 1.5 min of the one worker (larger
+#: requests would hold it for hours; the map action can be cancelled, a service call cannot).
+MAX_EXHAUSTIVE_POSES = 2_000
 
 
 class WorkerBusyError(RuntimeError):
@@ -70,8 +74,9 @@ def map_request_problems(request, settings, method: str, step: float) -> list[st
         resolve_method(settings.design, method, settings.edge_points)
     except ValueError as error:
         problems.append(f"method: {error}")
-    if not math.isfinite(request.phi):
-        problems.append(f"phi must be finite (got {request.phi})")
+    refusal, _ = conversions.angle_problems("phi", request.phi)
+    if refusal:
+        problems.append(refusal)
     problems += certify_gap_problems(request)
     if not (math.isfinite(step) and step >= MIN_MAP_RESOLUTION):
         problems.append(
@@ -87,7 +92,16 @@ def map_request_problems(request, settings, method: str, step: float) -> list[st
             )
         elif not (height > 1 and width > 1):
             problems.append(f"resolution {step} m is coarser than the workspace")
+        elif method == "exhaustive" and height * width > MAX_EXHAUSTIVE_POSES:
+            problems.append(_exhaustive_refusal(height * width, "grid nodes"))
     return problems
+
+
+def _exhaustive_refusal(count: int, what: str) -> str:
+    return (
+        f"method exhaustive on {count} {what}, more than {MAX_EXHAUSTIVE_POSES} (about "
+        f"47 ms each); use auto, or a coarser resolution / fewer poses"
+    )
 
 
 def batch_request_problems(request, settings, method: str) -> list[str]:
@@ -100,6 +114,8 @@ def batch_request_problems(request, settings, method: str) -> list[str]:
         problems.append(
             f"{len(request.x)} poses in one call, more than {MAX_BATCH_POSES}; split the batch"
         )
+    elif method == "exhaustive" and len(request.x) > MAX_EXHAUSTIVE_POSES:
+        problems.append(_exhaustive_refusal(len(request.x), "poses"))
     try:
         resolve_method(settings.design, method, settings.edge_points)
     except ValueError as error:
