@@ -169,8 +169,11 @@ def percentile_ranks(count: int, q: float = 95.0) -> tuple[int, int]:
 def _band(values: np.ndarray, subset: np.ndarray, ranks: tuple[int, ...]) -> np.ndarray:
     """Nodes of ``subset`` (indices) that can hold the given order statistics of the true
     values, when each true value lies in [v (1 - CORNER_AGREEMENT), v (1 + EDGE_EXCESS)]."""
-    low = values[subset] * (1.0 - CORNER_AGREEMENT)
-    high = values[subset] * (1.0 + EDGE_EXCESS)
+    chosen = values[subset]
+    low = chosen * (1.0 - CORNER_AGREEMENT)
+    high = chosen * (1.0 + EDGE_EXCESS)
+    if ranks == (len(subset) - 1,):  # the maximum: every low is below the largest high
+        return subset[high >= low.max()]
     band_low = np.partition(low, min(ranks))[min(ranks)]
     band_high = np.partition(high, max(ranks))[max(ranks)]
     return subset[(high >= band_low) & (low <= band_high)]
