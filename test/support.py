@@ -240,3 +240,32 @@ def solve_from_nominal(design, nominal, dq, stages=8):
     for fraction in np.linspace(1.0 / stages, 1.0, stages):
         pose = direct(design, q0 + fraction * dq, pose, steps=20)
     return pose
+
+
+# ------------------------------------------------------------------- process memory
+
+
+def wait_measuring_peak(process: subprocess.Popen, timeout: float) -> tuple[int | None, int]:
+    """Wait for ``process`` (at most ``timeout`` s; None as exit status if it is still
+    running, then it is killed) and return (exit status, its peak RSS [KiB]).
+
+    The peak is the child's own: /proc/<pid>/status VmHWM, sampled every 5 ms, belongs to the
+    memory of the program the child runs. (``ru_maxrss`` from wait4 or getrusage includes the
+    pytest process's own RSS, which a child inherits across fork and keeps across exec.)
+    """
+    peak = 0
+    deadline = time.monotonic() + timeout
+    status_file = Path(f"/proc/{process.pid}/status")
+    while process.poll() is None:
+        try:
+            for line in status_file.read_text().splitlines():
+                if line.startswith("VmHWM:"):
+                    peak = max(peak, int(line.split()[1]))
+        except (OSError, ValueError, IndexError):
+            pass
+        if time.monotonic() > deadline:
+            process.kill()
+            process.wait()
+            return None, peak
+        time.sleep(0.005)
+    return process.returncode, peak

@@ -1,7 +1,7 @@
 """Hostile design and study files, run as a user would meet them: a real ``parerr`` process.
 
 Each must end within seconds with exit status 2 and one line on stderr naming the file and the
-reason, in bounded memory (the process's peak RSS, read from ``wait4``).
+reason, in bounded memory (the process's own peak RSS, VmHWM).
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+import support
 
 from parerr_ros.accuracy.yaml_bounds import (
     MAX_YAML_DEPTH,
@@ -52,19 +53,13 @@ def run_parerr(*args: str, cwd: Path) -> tuple[int, str, int, float]:
             stderr=stderr,
             stdin=subprocess.DEVNULL,
         )
-        while True:  # wait4: this process's own peak RSS, not that of every test's children
-            pid, status, usage = os.wait4(process.pid, os.WNOHANG)
-            if pid:
-                break
-            if time.monotonic() - started > TIME_LIMIT:
-                process.kill()
-                os.wait4(process.pid, 0)
-                pytest.fail(f"parerr {' '.join(args)} still running after {TIME_LIMIT} s")
-            time.sleep(0.05)
-        process.returncode = os.waitstatus_to_exitcode(status)
+        code, peak = support.wait_measuring_peak(process, TIME_LIMIT)
+        if code is None:
+            pytest.fail(f"parerr {' '.join(args)} still running after {TIME_LIMIT} s")
+        process.returncode = code
         stderr.seek(0)
         text = stderr.read().decode(errors="replace")
-    return process.returncode, text, usage.ru_maxrss, time.monotonic() - started
+    return process.returncode, text, peak, time.monotonic() - started
 
 
 def assert_one_clear_line(code: int, stderr: str, peak: int, path: Path, *words: str) -> None:
@@ -222,24 +217,17 @@ def test_node_refuses_a_hostile_design_file(hostile, tmp_path, kind):
     # the node loads its robot parameter with load_design, as the CLI does
     node = PARERR.parent / "parerr_node"
     env = {**os.environ, "PARERR_NO_NUMBA": "1", "ROS_DOMAIN_ID": str(40 + os.getpid() % 50)}
-    started = time.monotonic()
     with open(tmp_path / "node-stderr.txt", "w+b") as stderr:
         process = subprocess.Popen(
             [str(node), "--ros-args", "-p", f"robot:={hostile[kind]}"],
             cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=stderr,
         )  # fmt: skip
-        while True:
-            pid, status, usage = os.wait4(process.pid, os.WNOHANG)
-            if pid:
-                break
-            if time.monotonic() - started > TIME_LIMIT:
-                process.kill()
-                os.wait4(process.pid, 0)
-                pytest.fail(f"parerr_node on {kind} still running after {TIME_LIMIT} s")
-            time.sleep(0.05)
+        code, peak = support.wait_measuring_peak(process, TIME_LIMIT)
+        if code is None:
+            pytest.fail(f"parerr_node on {kind} still running after {TIME_LIMIT} s")
         stderr.seek(0)
         text = stderr.read().decode(errors="replace")
-    assert os.waitstatus_to_exitcode(status) == 2, text
+    assert code == 2, text
     assert "Traceback" not in text and REASONS[kind] in text, text
     assert len(text.strip().splitlines()) <= 3, text
-    assert usage.ru_maxrss < RSS_LIMIT
+    assert peak < RSS_LIMIT

@@ -9,15 +9,16 @@ from __future__ import annotations
 
 import math
 import os
-import resource
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 import zlib
 from pathlib import Path
 
 import pytest
+import support
 
 pytest.importorskip("rclpy")
 pytest.importorskip("parerr_msgs")
@@ -110,15 +111,13 @@ def messages_per_chunk(path: Path) -> list[int]:
 def run_cli(*args: str, timeout: float = 60) -> tuple[int, str, str, float, int]:
     """(exit status, stdout, stderr, seconds, peak RSS [kB]) of ``parerr ARGS`` as a process."""
     started = time.monotonic()
-    process = subprocess.Popen(
-        [*PARERR, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV
-    )
-    out, err = process.communicate(timeout=timeout)
-    seconds = time.monotonic() - started
-    # ru_maxrss of the children waited for so far: the largest is this one or an earlier run,
-    # and every earlier run is bounded by the same assertion.
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return process.returncode, out, err, seconds, peak_kb
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        process = subprocess.Popen([*PARERR, *args], stdout=out, stderr=err, text=True, env=ENV)
+        code, peak_kb = support.wait_measuring_peak(process, timeout)
+        assert code is not None, f"parerr {' '.join(args)} still running after {timeout} s"
+        out.seek(0)
+        err.seek(0)
+        return code, out.read(), err.read(), time.monotonic() - started, peak_kb
 
 
 def chunk_record(payload: bytes, declared_size: int, compression: str, crc: int = 0) -> bytes:
