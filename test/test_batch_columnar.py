@@ -59,6 +59,7 @@ def assert_columns_equal(fields, expected, poses) -> None:
     assert details == expected["details"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["corners", "auto"])
 def test_batch_columns_equal_single_pose_results(prr, method):
     poses = batch_poses()

@@ -589,6 +589,7 @@ def test_action_on_the_node_while_the_pose_stream_is_answered(prr):
         harness.close()
 
 
+@pytest.mark.slow
 def test_feedback_goes_on_while_a_chunk_is_computed(prr):
     """One chunk that takes 2 s: the feedback does not wait for it (every 0.25 s, so about 8
     messages while it runs; 3 leave room for a loaded machine)."""

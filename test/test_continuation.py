@@ -64,6 +64,7 @@ def _tracked_closed_form(design, pose, unit_points, steps=1000):
     return current
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method", ["corners", "edges", "auto", "exhaustive"])
 def test_issue_case_converges_to_the_tracked_closed_form(method, backend):
@@ -104,6 +105,7 @@ def test_issue_case_converges_to_the_tracked_closed_form(method, backend):
     assert 0.6 < ratio.min() and ratio.max() < 1.4
 
 
+@pytest.mark.slow
 def test_backends_agree_outside_the_base_circle():
     if not compiled_available():
         pytest.skip("numba unavailable")

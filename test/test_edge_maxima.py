@@ -61,6 +61,7 @@ def _edge_scan(design, pose, worst, which):
     return max(values.max(), errors(fine).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("unequal", [False, True], ids=["equal-eps", "unequal-eps"])
 @pytest.mark.parametrize("which", ["position", "orientation"])
 def test_auto_gives_the_edge_maximum(which, unequal):

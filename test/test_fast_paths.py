@@ -168,6 +168,7 @@ def test_compiled_matches_numpy_with_21_edge_points(paper_design):
     _assert_same(paper_design, fast, reference, poses)
 
 
+@pytest.mark.slow
 @needs_numba
 @pytest.mark.parametrize("which", ["mixed", "rpr-prismatic", "synthetic-pos", "synthetic-ori"])
 @pytest.mark.parametrize("method", ["corners", "edges", "auto"])
@@ -186,6 +187,7 @@ def test_compiled_matches_numpy_on_every_leg_kind(which, method):
     _assert_same(design, fast, reference, poses, strict=False)
 
 
+@pytest.mark.slow
 @needs_numba
 @pytest.mark.parametrize("method", ["auto", "corners"])
 def test_compiled_matches_numpy_outside_the_workspace(paper_design, method):
@@ -201,6 +203,7 @@ def test_compiled_matches_numpy_outside_the_workspace(paper_design, method):
     _assert_same(paper_design, fast, reference, poses, strict=False)
 
 
+@pytest.mark.slow
 @needs_numba
 @pytest.mark.parametrize("scale", [30.0, 100.0])
 def test_compiled_corners_match_numpy_with_large_joint_errors(paper_design, scale):
@@ -250,6 +253,7 @@ def test_threads_work_in_a_forked_child(prr):
     assert os.read(reader, 1) == b"1" and status == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("compiled", [True, False])
 def test_single_pose_evaluator_gives_the_record_of_local_max_errors(paper_design, compiled):
     if compiled and not compiled_available():

@@ -65,6 +65,7 @@ def test_map_refuses_to_overwrite_and_force_replaces(tmp_path):
     assert json.loads((out / "summary.json").read_text())["n_poses"] > 0
 
 
+@pytest.mark.slow
 def test_compare_refuses_to_overwrite(tmp_path, capsys):
     out = tmp_path / "compare"
     out.mkdir()
@@ -237,6 +238,7 @@ def test_study_spec_orientations_in_degrees_are_warned_and_hinted():
     assert "0.174533 rad" in text  # the value the user probably meant
 
 
+@pytest.mark.process
 def test_call_map_png_against_a_node_running_a_yaml_design(tmp_path):
     import signal
 

@@ -119,6 +119,7 @@ def _ranks(values):
     return ranks
 
 
+@pytest.mark.process
 def test_compare_cli_numbers_match_an_independent_computation(tmp_path, capsys):
     out = tmp_path / "cmp"
     argv = ["compare", "--robot", "paper-3rpr", "--phi-deg", "10", "--step", "0.03"]

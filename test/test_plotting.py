@@ -101,6 +101,7 @@ def test_map_png_of_a_tiny_map_still_draws(tmp_path, prr):
     assert rgb(tmp_path / "tiny.png").shape == (layout.height, layout.width, 3)
 
 
+@pytest.mark.slow
 def test_compare_png_has_all_panels(tmp_path, rpr_map):
     design, error_map = rpr_map
     layout = save_compare_png(index_map(error_map, design), design, tmp_path / "cmp.png")

@@ -111,6 +111,7 @@ poses_near_centre = st.tuples(
 ).map(np.array)
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=30)
 @given(mapping=designs(), pose=poses_near_centre)
 def test_singularity_free_boxes_converge_and_invert(mapping, pose):
@@ -130,6 +131,7 @@ def test_singularity_free_boxes_converge_and_invert(mapping, pose):
     np.testing.assert_allclose(back, q0 + box_corners() * design.eps, rtol=0, atol=1e-11)
 
 
+@pytest.mark.slow
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mapping=designs(), pose=poses_near_centre)
 def test_corners_never_exceed_exhaustive(mapping, pose):
@@ -150,6 +152,7 @@ special = st.sampled_from(
 anything = st.one_of(special, st.floats(allow_nan=True, allow_infinity=True), st.floats(-1, 1))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper-3rpr", "paper-3prr"])
 @FAST
 @given(values=st.lists(st.tuples(anything, anything, anything), min_size=1, max_size=4))
@@ -173,6 +176,7 @@ def test_any_pose_gets_a_valid_status(name, values):
     eps=st.one_of(special, st.floats(1e-300, 1e3)),
     pose=st.tuples(anything, anything, anything),
 )
+@pytest.mark.slow
 def test_any_eps_and_pose_gets_a_valid_status(mapping, eps, pose):
     mapping["eps"] = eps
     try:
