@@ -113,6 +113,7 @@ def grid_poses(design) -> np.ndarray:
     )
 
 
+@pytest.mark.slow
 def test_tiny_study_matches_direct_computation(tiny_run):
     spec, out, summary = tiny_run
     rows = table_rows(out)
@@ -204,6 +205,7 @@ def start(command: list[str], log: Path) -> subprocess.Popen:
     return subprocess.Popen(command, stdout=log.open("w"), stderr=subprocess.STDOUT)
 
 
+@pytest.mark.process
 def test_external_scheduler_and_worker_give_the_same_table(tiny_run, tmp_path):
     scheduler_file = tmp_path / "scheduler.json"
     processes = [
@@ -388,6 +390,7 @@ def test_cli_bad_spec_exits_2_naming_the_field(tmp_path):
     assert "parameters[0].range" in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.process
 def test_ctrl_c_keeps_finished_designs(tmp_path):
     """SIGINT to the whole process group, as Ctrl-C in a terminal: exit 130, rows kept."""
     import signal
