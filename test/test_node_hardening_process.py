@@ -58,6 +58,11 @@ def test_every_sigint_during_and_right_after_start_up_ends_cleanly(tmp_path):
             process.kill()
             _, stderr = process.communicate()
             pytest.fail(f"SIGINT at {delay:.2f} s lost (no exit within 10 s): {stderr}")
+        if "Fatal Python error" in stderr and "parerr_ros" not in stderr:
+            # CPython's own initialisation interrupted (site import, the ROS wheels' .pth
+            # re-exec), before any parerr code runs: what CPython does there is not ours
+            outcomes.append(process.returncode)
+            continue
         assert "Traceback" not in stderr, f"SIGINT at {delay:.2f} s:\n{stderr}"
         if process.returncode == -signal.SIGINT and not stderr:
             # On a loaded machine the interpreter itself may not be up yet (no handler of
