@@ -26,6 +26,7 @@ JointState bytes and the reply bytes go to the MCAP log, whose writer never bloc
 from __future__ import annotations
 
 import math
+import struct
 import time
 
 import numpy as np
@@ -94,6 +95,39 @@ def readings_by_name(
     if duplicated:
         problems.append(f"JointState names {', '.join(map(repr, duplicated))} more than once")
     return q, "; ".join(problems)
+
+
+#: Largest serialized JointState accepted [bytes]: three joints' names and values take well
+#: under 1 KiB; 64 KiB leaves room for a whole machine's joints in one message.
+MAX_JOINT_STATE_BYTES = 65_536
+
+
+def joint_state_refusal(raw: bytes) -> str:
+    """Why a serialized JointState is refused unread ("" when it is read): larger than
+    :data:`MAX_JOINT_STATE_BYTES`, or a ``frame_id`` over :data:`.cdr.MAX_FRAME_ID_BYTES`."""
+    if len(raw) > MAX_JOINT_STATE_BYTES:
+        return (
+            f"JointState message is {len(raw)} bytes, more than the "
+            f"{MAX_JOINT_STATE_BYTES} accepted"
+        )
+    try:
+        (frame_length,) = struct.unpack_from("<I", raw, 12)
+    except struct.error:
+        return ""  # too short for a header: the reader names it malformed
+    if frame_length - 1 > cdr.MAX_FRAME_ID_BYTES:
+        return (
+            f"header.frame_id is {frame_length - 1} bytes, more than the "
+            f"{cdr.MAX_FRAME_ID_BYTES} accepted"
+        )
+    return ""
+
+
+def joint_state_stand_in(raw: bytes) -> bytes:
+    """What the log gets for a refused JointState: a small well-formed one with its stamp, an
+    empty frame_id and no joints (the log stays small and every message stays readable)."""
+    header = cdr.stamp_only_header(raw)
+    padding = bytes((-len(header)) % 4)
+    return b"\x00\x01\x00\x00" + header + padding + struct.pack("<4I", 0, 0, 0, 0)
 
 
 def reading_failure(q: np.ndarray, status: Status, reason: str, method: str) -> PoseResult:
@@ -178,8 +212,9 @@ class JointStream:
         if log is not None:
             now_ns = time.time_ns()
             received_ns = info.get("received_timestamp") or now_ns
+            logged = raw if not joint_state_refusal(raw) else joint_state_stand_in(raw)
             log.write_serialized(
-                self._joint_topic, raw, received_ns, info.get("source_timestamp") or received_ns
+                self._joint_topic, logged, received_ns, info.get("source_timestamp") or received_ns
             )
             log.write_serialized(self._error_topic, reply, now_ns, now_ns)
         self._diagnostics.update(result)
@@ -190,6 +225,11 @@ class JointStream:
     def _result(self, raw: bytes) -> tuple[bytes, PoseResult]:
         """The reply's header bytes and the result for one serialized JointState."""
         method = self._evaluator.method
+        refusal = joint_state_refusal(raw)
+        if refusal:  # refused unread: the stamp echoed with an empty frame_id
+            return cdr.stamp_only_header(raw), reading_failure(
+                np.full(3, np.nan), Status.INVALID, refusal, method
+            )
         try:
             header, names, positions = read_joint_state(raw)
         except cdr.CdrError as error:
