@@ -226,11 +226,18 @@ def test_last_map_is_latched_for_late_subscribers(harness):
         ("/parerr/error_map/position_image", Image),
         ("/parerr/error_map/position", Float64MultiArray),
         ("/parerr/error_map/orientation", Float64MultiArray),
+        ("/parerr/error_map/position_legend", Image),
+        ("/parerr/error_map/orientation_legend", Image),
     ):
         harness.tester.create_subscription(
             kind, topic, lambda m, t=topic: got.setdefault(t, m), latched
         )
-    wait_until(lambda: len(got) == 3)
+    wait_until(lambda: len(got) == 5)
+    for name in ("position", "orientation"):  # each image's legend: a colour bar with units
+        legend = got[f"/parerr/error_map/{name}_legend"]
+        assert legend.encoding == "rgb8" and legend.height > 50 and legend.width > 100
+        colours = np.frombuffer(bytes(legend.data), dtype=np.uint8).reshape(-1, 3)
+        assert len(np.unique(colours, axis=0)) > 50  # a graded bar, not a blank picture
     image = got["/parerr/error_map/position_image"]
     assert (image.height, image.width, image.encoding) == (response.height, response.width, "rgb8")
     pixels = np.frombuffer(bytes(image.data), dtype=np.uint8).reshape(image.height, image.width, 3)

@@ -124,7 +124,8 @@ def batch_request_problems(request, settings, method: str) -> list[str]:
 
 
 def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
-    """The latched map topics' messages: name -> (Image, Float64MultiArray)."""
+    """The latched map topics' messages: name -> (Image, Float64MultiArray, legend Image or
+    None when the map has no finite value)."""
     fields = reply.fields
     rows, columns = fields["height"], fields["width"]
     grids = {
@@ -132,12 +133,18 @@ def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
         "orientation": (fields["max_orientation_error"], "rad"),
     }
     messages = {}
-    for name, (grid, unit) in grids.items():
-        height, width, pixels = reply.images[name]
+
+    def image_of(key):
+        height, width, pixels = reply.images[key]
         image = Image(height=height, width=width, encoding="rgb8", step=3 * width)
         image.header.stamp = stamp
         image.header.frame_id = frame_id
         image.data = array.array("B", pixels)  # array.array: copied, not checked per element
+        return image
+
+    for name, (grid, unit) in grids.items():
+        image = image_of(name)
+        legend = image_of(f"{name}_legend") if f"{name}_legend" in reply.images else None
         raw = Float64MultiArray()
         raw.layout.dim = [
             MultiArrayDimension(label="rows: y [m] upward", size=rows, stride=rows * columns),
@@ -146,7 +153,7 @@ def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
             ),
         ]
         raw.data = grid  # the response's array.array, row-major (shared, never changed)
-        messages[name] = (image, raw)
+        messages[name] = (image, raw, legend)
     return messages
 
 
@@ -193,6 +200,7 @@ class MapAndBatchServices:
             name: (
                 node.create_publisher(Image, f"~/error_map/{name}_image", latched),
                 node.create_publisher(Float64MultiArray, f"~/error_map/{name}", latched),
+                node.create_publisher(Image, f"~/error_map/{name}_legend", latched),
             )
             for name in ("position", "orientation")
         }
@@ -247,10 +255,13 @@ class MapAndBatchServices:
         self._log.write_response(name, call_id, conversions.map_message(response, call_id, header))
         if reply is None:
             return
-        for key, (image, raw) in map_messages(reply, header.stamp, header.frame_id).items():
-            image_publisher, raw_publisher = self.map_publishers[key]
+        messages = map_messages(reply, header.stamp, header.frame_id)
+        for key, (image, raw, legend) in messages.items():
+            image_publisher, raw_publisher, legend_publisher = self.map_publishers[key]
             image_publisher.publish(image)
             raw_publisher.publish(raw)
+            if legend is not None:
+                legend_publisher.publish(legend)
 
     def submit(self, function, *args):
         """``function(*args)`` in this worker process, as a ``concurrent.futures.Future``: for

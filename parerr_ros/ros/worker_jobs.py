@@ -191,7 +191,7 @@ def map_in_worker(
     ``job_id > 0``: with progress reports and cancel checks (chunks of about
     :data:`CHUNK_SECONDS`; the certification checks at each of its progress steps); 0: in the
     map's default chunks, no reports."""
-    from ..plots import colour_image
+    from ..plots import colour_bar_image, colour_image, colour_scale
 
     if job_id:
         tracker = _MapTracker(job_id)
@@ -215,12 +215,20 @@ def map_in_worker(
     fields = SimpleNamespace()
     conversions.fill_map_response(fields, error_map)
     images = {}
-    for name, grid, cmap in (
-        ("position", error_map.max_position_error, "viridis"),
-        ("orientation", error_map.max_orientation_error, "magma"),
+    for name, grid, cmap, unit, to_unit in (
+        ("position", error_map.max_position_error, "viridis", "µm", 1e6),
+        ("orientation", error_map.max_orientation_error, "magma", "deg", 180.0 / np.pi),
     ):
         pixels = colour_image(grid, cmap)
         images[name] = (pixels.shape[0], pixels.shape[1], pixels.tobytes())
+        # the image's legend: its colour bar with the values in human units, same scale
+        scale = colour_scale(grid)
+        if scale is not None:
+            low, high, kind = scale
+            legend = colour_bar_image(
+                low * to_unit, high * to_unit, f"max {name} error [{unit}]", kind, cmap
+            )
+            images[f"{name}_legend"] = (legend.shape[0], legend.shape[1], legend.tobytes())
     certificate = None
     if certify_gap is not None:
         certificate = certificate_of(_certify(design, phi, certify_gap, job_id))
