@@ -22,7 +22,8 @@ import pytest
 import support
 
 from parerr_ros.accuracy import design_from_mapping, load_design, local_max_errors
-from parerr_ros.accuracy.cell_bounds import CellReason, gradient_enclosure
+from parerr_ros.accuracy.cell_bounds import CellReason
+from parerr_ros.accuracy.interval_kinematics import gradient_enclosure
 from parerr_ros.accuracy.intervals import Interval, arctan2
 from parerr_ros.accuracy.workspace import DiskWorkspace
 from parerr_ros.maps.certify import certify

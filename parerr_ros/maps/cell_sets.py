@@ -9,7 +9,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..accuracy.cell_bounds import CellReason, point_jacobian
+from ..accuracy.cell_bounds import CellReason
+from ..accuracy.interval_kinematics import point_jacobian
 
 #: The item columns the certifier keeps, and the shape of one row of each.
 ITEM_SHAPES = {
