@@ -159,6 +159,7 @@ bench: setup
 	part capacity; \
 	$(ROS_ENV) $(PY) bench/service_gaps.py --runs 3 || status=1; part service_gaps; \
 	$(PY) bench/study_bench.py --study-runs 2 || status=1; part study_bench; \
+	$(PY) bench/certify_bench.py --runs 3 || status=1; part certify_bench; \
 	echo "[bench] total $$(( $$(date +%s) - start )) s, exit status $$status"; \
 	exit $$status
 
