@@ -12,6 +12,10 @@ import sys
 
 #: How long a canceled goal may take to confirm [s] before the command exits anyway.
 CANCEL_WAIT = 3.0
+#: How long the goal's acceptance may take [s] before the goal is sent once more: a request
+#: sent just after discovery can lose its answer while the middleware still matches the
+#: client's reply reader (seen with Fast DDS); the node answers a goal in milliseconds.
+ACCEPT_WAIT = 10.0
 
 
 class GoalInterruptedError(Exception):
@@ -54,10 +58,15 @@ def run_map_goal(node, action_name: str, goal, timeout: float, progress) -> tupl
         if feedback.n_poses:
             progress(feedback.poses_done, feedback.n_poses)
 
-    sent = client.send_goal_async(goal, feedback_callback=on_feedback)
     handle = None
     try:
-        rclpy.spin_until_future_complete(node, sent)
+        for _ in range(3):
+            sent = client.send_goal_async(goal, feedback_callback=on_feedback)
+            rclpy.spin_until_future_complete(node, sent, timeout_sec=ACCEPT_WAIT)
+            if sent.done():
+                break
+        else:
+            return None, None  # no answer to three goals: as if no server
         handle = sent.result()
         if handle is None or not handle.accepted:
             return 0, None
