@@ -135,8 +135,9 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
         client.wait_connected(process)
         service = client.node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
         assert service.wait_for_service(timeout_sec=30)
+        # a map of many seconds (edges at 0.5 mm; exhaustive maps this large are refused)
         slow = service.call_async(
-            ComputeErrorMap.Request(phi=0.0, resolution=0.001, method="exhaustive")
+            ComputeErrorMap.Request(phi=0.0, resolution=0.0005, method="edges")
         )
         wait_until(lambda: worker_pids(process.pid), what="the worker process")
         time.sleep(0.5)  # let the map reach the worker; the kill below is what matters

@@ -181,6 +181,10 @@ class ComputeWorker:
         if executor is None:
             return
         processes = list((getattr(executor, "_processes", None) or {}).values())
+        # a process whose start a Ctrl-C interrupted is not registered with the executor yet:
+        # stopped too, before the queues it would read are closed (it would print a
+        # traceback on the node's stderr); this runs only when the node closes
+        processes += [p for p in multiprocessing.active_children() if p not in processes]
         for process in processes:
             process.terminate()
         executor.shutdown(wait=True, cancel_futures=True)
