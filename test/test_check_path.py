@@ -570,7 +570,12 @@ def test_action_on_the_node_while_the_pose_stream_is_answered(prr):
         answer = result_future.result()
         assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.message
         check_result_against_core(answer.result, prr, waypoints, 0.001, 0.005, (11.5e-6, 0.0))
-        assert feedback and feedback[-1].feedback.fraction_done == 1.0
+        # feedback and result come on separate channels: the last feedback may follow the result
+        wait_until(
+            lambda: feedback and feedback[-1].feedback.fraction_done == 1.0,
+            timeout=10.0,
+            what="the final feedback (fraction done 1)",
+        )
         wait_until(lambda: len(answers) == sent, what="an answer to every pose sent")
 
         # Cancel a long goal on the node; the next goal runs at once.
@@ -600,6 +605,10 @@ def test_feedback_goes_on_while_a_chunk_is_computed(prr):
         assert answer.result.success, answer.result.message
         waiting = [m for m in feedback if m.feedback.samples_done == 0]
         assert len(waiting) >= 3, f"{len(feedback)} feedback messages"
-        assert feedback[-1].feedback.fraction_done == 1.0
+        wait_until(
+            lambda: feedback[-1].feedback.fraction_done == 1.0,
+            timeout=10.0,
+            what="the final feedback (fraction done 1)",
+        )
     finally:
         harness.close()

@@ -47,7 +47,18 @@ class _Interrupts:
     def _on_sigint(self, signum, frame) -> None:
         if not self.pending:
             self.pending = True
+            if _in_compiler_callback(frame):
+                # raised inside numba's/llvmlite's ctypes callbacks (a kernel compiling at
+                # start-up), CPython would print "Exception ignored ..." and drop it: only
+                # recorded, and raised at the start-up's next check instead
+                return
             raise KeyboardInterrupt
+
+
+def _in_compiler_callback(frame) -> bool:
+    """True when ``frame`` (where a signal is being handled) belongs to llvmlite or numba."""
+    filename = frame.f_code.co_filename if frame is not None else ""
+    return "llvmlite" in filename or "/numba/" in filename
 
 
 def run(args: list[str] | None = None) -> int:
