@@ -269,3 +269,68 @@ def wait_measuring_peak(process: subprocess.Popen, timeout: float) -> tuple[int 
             return None, peak
         time.sleep(0.005)
     return process.returncode, peak
+
+
+# ------------------------------------------------------------------ designs for the tests
+
+
+def _design_from_mapping(mapping):
+    from parerr_ros.accuracy import design_from_mapping
+
+    return design_from_mapping(mapping)
+
+
+def mixed_design(eps=(1e-4, 1e-5, 1e-4)):
+    """One leg of each supported kind, to exercise every code path; ``eps`` per joint."""
+    return _design_from_mapping(
+        {
+            "name": "mixed",
+            "eps": list(eps),
+            "legs": [
+                {
+                    "type": "RRR",
+                    "base": [-0.35, -0.2],
+                    "proximal_length": 0.3,
+                    "distal_length": 0.3,
+                    "platform": [-0.09, -0.05],
+                    "mode": 1,
+                },
+                {
+                    "type": "PRR",
+                    "base": [0.3, -0.17],
+                    "guide": [0.5, 0.87],
+                    "link_length": 0.4,
+                    "platform": [0.09, -0.05],
+                    "mode": -1,
+                },
+                {"type": "RPR", "actuated": 0, "base": [0.0, 0.35], "platform": [0.0, 0.1]},
+            ],
+            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
+        }
+    )
+
+
+def actuated_prismatic_rpr():
+    """The classic 3-RPR (actuated leg lengths), platform triangle turned by 60 degrees."""
+    return _design_from_mapping(
+        {
+            "name": "rpr-prismatic",
+            "eps": 1e-5,
+            "legs": [
+                {
+                    "type": "RPR",
+                    "actuated": 1,
+                    "base": [-0.303109, -0.175],
+                    "platform": [0.0, -0.1],
+                },
+                {
+                    "type": "RPR",
+                    "actuated": 1,
+                    "base": [0.303109, -0.175],
+                    "platform": [0.086603, 0.05],
+                },
+                {"type": "RPR", "actuated": 1, "base": [0.0, 0.35], "platform": [-0.086603, 0.05]},
+            ],
+            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
+        }
+    )

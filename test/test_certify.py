@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import support
 
-from parerr_ros.accuracy import design_from_mapping, load_design, local_max_errors
+from parerr_ros.accuracy import load_design, local_max_errors
 from parerr_ros.accuracy.cell_bounds import CellReason
 from parerr_ros.accuracy.interval_kinematics import gradient_enclosure
 from parerr_ros.accuracy.intervals import Interval, arctan2
@@ -30,59 +30,6 @@ from parerr_ros.maps.certify import certify
 
 mpmath.mp.dps = 50
 mpmath.iv.dps = 50
-
-
-def mixed_design():
-    """One leg of each kind (RRR, PRR, RPR actuated at the base), unequal eps per joint."""
-    return design_from_mapping(
-        {
-            "name": "mixed-certify",
-            "eps": [1e-4, 1e-5, 2e-4],
-            "legs": [
-                {
-                    "type": "RRR",
-                    "base": [-0.35, -0.2],
-                    "proximal_length": 0.3,
-                    "distal_length": 0.3,
-                    "platform": [-0.09, -0.05],
-                    "mode": 1,
-                },
-                {
-                    "type": "PRR",
-                    "base": [0.3, -0.17],
-                    "guide": [0.5, 0.87],
-                    "link_length": 0.4,
-                    "platform": [0.09, -0.05],
-                    "mode": -1,
-                },
-                {"type": "RPR", "actuated": 0, "base": [0.0, 0.35], "platform": [0.0, 0.1]},
-            ],
-            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
-        }
-    )
-
-
-def length_rpr_design():
-    """The classic 3-RPR with actuated leg lengths (the fourth leg kind)."""
-    legs = []
-    for angle in (210.0, 330.0, 90.0):
-        a = math.radians(angle)
-        legs.append(
-            {
-                "type": "RPR",
-                "actuated": 1,
-                "base": [0.35 * math.cos(a), 0.35 * math.sin(a)],
-                "platform": [0.1 * math.cos(a + math.pi / 3), 0.1 * math.sin(a + math.pi / 3)],
-            }
-        )
-    return design_from_mapping(
-        {
-            "name": "rpr-lengths",
-            "eps": 1e-5,
-            "legs": legs,
-            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
-        }
-    )
 
 
 def _sampled_errors(design, region, phi_range, count, rng, per_pose=24):
@@ -129,8 +76,13 @@ GAP = 0.03
 CASES = {
     "3prr": (lambda: load_design("paper-3prr"), (0.05, -0.03), 0.02, (0.0, math.radians(3))),
     "3rpr": (lambda: load_design("paper-3rpr"), (0.12, 0.08), 0.015, (0.0, math.radians(5))),
-    "mixed": (mixed_design, (0.0, 0.0), 0.02, (0.0, math.radians(2))),
-    "lengths": (length_rpr_design, (0.01, 0.0), 0.02, (0.0, 0.0)),
+    "mixed": (
+        lambda: support.mixed_design(eps=(1e-4, 1e-5, 2e-4)),
+        (0.0, 0.0),
+        0.02,
+        (0.0, math.radians(2)),
+    ),
+    "lengths": (support.actuated_prismatic_rpr, (0.01, 0.0), 0.02, (0.0, 0.0)),
 }
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_kinematics import actuated_prismatic_rpr, mixed_design
+from support import actuated_prismatic_rpr, mixed_design
 
 from parerr_ros.accuracy import (
     PoseResult,

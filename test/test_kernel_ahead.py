@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import actuated_prismatic_rpr, mixed_design
 from test_fast_paths import _grid_poses
-from test_kinematics import actuated_prismatic_rpr, mixed_design
 
 from parerr_ros.accuracy import Status, compiled_available, kernel_build, load_design
 

@@ -6,8 +6,9 @@ import re
 import numpy as np
 import pytest
 from scipy.optimize import fsolve
+from support import actuated_prismatic_rpr, mixed_design
 
-from parerr_ros.accuracy import design_from_mapping, kinematics, rpr_closed_form
+from parerr_ros.accuracy import kinematics, rpr_closed_form
 from parerr_ros.accuracy.legs import LegGeometry
 from parerr_ros.accuracy.workspace import grid_points
 
@@ -18,62 +19,6 @@ def _sample_poses(design, phi, count, seed=0):
     rng = np.random.default_rng(seed)
     pick = rng.choice(inside.sum(), size=count, replace=False)
     return np.column_stack([gx[inside][pick], gy[inside][pick], np.full(count, phi)])
-
-
-def mixed_design():
-    """One leg of each supported kind, to exercise every code path."""
-    return design_from_mapping(
-        {
-            "name": "mixed",
-            "eps": [1e-4, 1e-5, 1e-4],
-            "legs": [
-                {
-                    "type": "RRR",
-                    "base": [-0.35, -0.2],
-                    "proximal_length": 0.3,
-                    "distal_length": 0.3,
-                    "platform": [-0.09, -0.05],
-                    "mode": 1,
-                },
-                {
-                    "type": "PRR",
-                    "base": [0.3, -0.17],
-                    "guide": [0.5, 0.87],
-                    "link_length": 0.4,
-                    "platform": [0.09, -0.05],
-                    "mode": -1,
-                },
-                {"type": "RPR", "actuated": 0, "base": [0.0, 0.35], "platform": [0.0, 0.1]},
-            ],
-            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
-        }
-    )
-
-
-def actuated_prismatic_rpr():
-    """The classic 3-RPR (actuated leg lengths), platform triangle turned by 60 degrees."""
-    return design_from_mapping(
-        {
-            "name": "rpr-prismatic",
-            "eps": 1e-5,
-            "legs": [
-                {
-                    "type": "RPR",
-                    "actuated": 1,
-                    "base": [-0.303109, -0.175],
-                    "platform": [0.0, -0.1],
-                },
-                {
-                    "type": "RPR",
-                    "actuated": 1,
-                    "base": [0.303109, -0.175],
-                    "platform": [0.086603, 0.05],
-                },
-                {"type": "RPR", "actuated": 1, "base": [0.0, 0.35], "platform": [-0.086603, 0.05]},
-            ],
-            "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
-        }
-    )
 
 
 @pytest.fixture(params=["paper-3rpr", "paper-3prr", "mixed", "rpr-prismatic"])
