@@ -334,3 +334,14 @@ def actuated_prismatic_rpr():
             "workspace": {"type": "disk", "center": [0.0, 0.0], "radius": 0.05},
         }
     )
+
+
+def grid_poses(design, phi, step, stretch=1.0):
+    """Grid nodes of the workspace's bounding box (stretched about 0: poses outside too)."""
+    from parerr_ros.accuracy.workspace import grid_points
+
+    xs, ys, inside = grid_points(design.workspace, step)
+    gx, gy = np.meshgrid(xs, ys)
+    if stretch == 1.0:
+        gx, gy = gx[inside], gy[inside]
+    return np.column_stack([gx.ravel() * stretch, gy.ravel() * stretch, np.full(gx.size, phi)])

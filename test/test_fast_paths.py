@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import actuated_prismatic_rpr, mixed_design
+from support import actuated_prismatic_rpr, grid_poses, mixed_design
 
 from parerr_ros.accuracy import (
     PoseResult,
@@ -23,7 +23,6 @@ from parerr_ros.accuracy import (
     local_max_errors,
     select_backend,
 )
-from parerr_ros.accuracy.workspace import grid_points
 from parerr_ros.maps import compute_error_map
 
 DATA = Path(__file__).parent / "data"
@@ -38,15 +37,6 @@ def local_max_errors_compiled(design, poses, method, edge_points):
 
 def local_max_errors_numpy(design, poses, method, edge_points):
     return local_max_errors(design, poses, method, edge_points, backend="numpy")
-
-
-def _grid_poses(design, phi, step, stretch=1.0):
-    """Grid nodes of the workspace's bounding box (stretched about 0: poses outside too)."""
-    xs, ys, inside = grid_points(design.workspace, step)
-    gx, gy = np.meshgrid(xs, ys)
-    if stretch == 1.0:
-        gx, gy = gx[inside], gy[inside]
-    return np.column_stack([gx.ravel() * stretch, gy.ravel() * stretch, np.full(gx.size, phi)])
 
 
 def _error_at(design, poses, dq, which):
@@ -153,7 +143,7 @@ def _assert_same_record(record, expected, design):
 @pytest.mark.parametrize("method,edge_points", [("corners", 21), ("edges", 5), ("auto", 21)])
 @pytest.mark.parametrize("phi", [0.0, math.radians(10.0)])
 def test_compiled_matches_numpy_on_the_paper_robots(paper_design, phi, method, edge_points):
-    poses = _grid_poses(paper_design, phi, 0.02)
+    poses = grid_poses(paper_design, phi, 0.02)
     fast = local_max_errors_compiled(paper_design, poses, method, edge_points)
     reference = local_max_errors_numpy(paper_design, poses, method, edge_points)
     assert (reference.status == Status.OK).sum() > 50
@@ -162,7 +152,7 @@ def test_compiled_matches_numpy_on_the_paper_robots(paper_design, phi, method, e
 
 @needs_numba
 def test_compiled_matches_numpy_with_21_edge_points(paper_design):
-    poses = _grid_poses(paper_design, 0.0, 0.05)
+    poses = grid_poses(paper_design, 0.0, 0.05)
     fast = local_max_errors_compiled(paper_design, poses, "edges", 21)
     reference = local_max_errors_numpy(paper_design, poses, "edges", 21)
     _assert_same(paper_design, fast, reference, poses)
@@ -179,7 +169,7 @@ def test_compiled_matches_numpy_on_every_leg_kind(which, method):
         "synthetic-pos": lambda: load_design(DATA / "synthetic_edge_pos.yaml"),
         "synthetic-ori": lambda: load_design(DATA / "synthetic_edge_ori.yaml"),
     }[which]()
-    poses = _grid_poses(design, design.orientations[0], 0.01)
+    poses = grid_poses(design, design.orientations[0], 0.01)
     fast = local_max_errors_compiled(design, poses, method, 7)
     reference = local_max_errors_numpy(design, poses, method, 7)
     assert (reference.status == Status.OK).sum() > 10
@@ -194,7 +184,7 @@ def test_compiled_matches_numpy_outside_the_workspace(paper_design, method):
     """Unreachable, invalid, joint-limit and singular poses get the same statuses and details
     (up to the non-convergence case of _assert_same); in the corner kernel they share blocks
     of lanes with poses that are analysed."""
-    poses = _grid_poses(paper_design, 0.3, 0.005, stretch=1.1)
+    poses = grid_poses(paper_design, 0.3, 0.005, stretch=1.1)
     poses[::97, 0] = np.nan
     poses[5::101, 2] = np.inf
     fast = local_max_errors_compiled(paper_design, poses, method, 21)
@@ -215,7 +205,7 @@ def test_compiled_corners_match_numpy_with_large_joint_errors(paper_design, scal
     NO_CONVERGENCE in the other, the known case of _assert_same, with the previous kernel
     too.)"""
     design = dataclasses.replace(paper_design, eps=paper_design.eps * scale)
-    poses = _grid_poses(design, 0.0, 0.01)
+    poses = grid_poses(design, 0.0, 0.01)
     fast = local_max_errors_compiled(design, poses, "corners", 21)
     reference = local_max_errors_numpy(design, poses, "corners", 21)
     assert (reference.status == Status.OK).sum() > 0.5 * len(poses)
@@ -224,7 +214,7 @@ def test_compiled_corners_match_numpy_with_large_joint_errors(paper_design, scal
 
 @needs_numba
 def test_threads_give_identical_results(monkeypatch, prr):
-    poses = _grid_poses(prr, 0.0, 0.004)
+    poses = grid_poses(prr, 0.0, 0.004)
     assert len(poses) > 4 * select_backend("auto", "compiled").THREAD_BLOCK_POSES
     monkeypatch.setenv("PARERR_THREADS", "1")
     one = local_max_errors(prr, poses, "auto")
@@ -237,7 +227,7 @@ def test_threads_give_identical_results(monkeypatch, prr):
 @needs_numba
 def test_threads_work_in_a_forked_child(prr):
     """A forked child (multiprocessing workers) gets its own thread pool."""
-    poses = _grid_poses(prr, 0.0, 0.005)
+    poses = grid_poses(prr, 0.0, 0.005)
     assert len(poses) > 4 * select_backend("auto", "compiled").THREAD_BLOCK_POSES
     expected = local_max_errors(prr, poses, "corners").max_position_error
     reader, writer = os.pipe()
@@ -258,7 +248,7 @@ def test_threads_work_in_a_forked_child(prr):
 def test_single_pose_evaluator_gives_the_record_of_local_max_errors(paper_design, compiled):
     if compiled and not compiled_available():
         pytest.skip("numba missing or disabled")
-    poses = _grid_poses(paper_design, math.radians(10.0), 0.03, stretch=1.3)[:120]
+    poses = grid_poses(paper_design, math.radians(10.0), 0.03, stretch=1.3)[:120]
     poses = np.vstack([poses, [[np.nan, 0.0, 0.0], [0.0, 0.0, 0.0]]])
     evaluator = SinglePoseEvaluator(
         paper_design, "auto", 21, backend="compiled" if compiled else "numpy"
@@ -316,7 +306,7 @@ print(json.dumps({"available": compiled_available(),
 
 
 def test_parerr_no_numba_switches_to_numpy_with_the_same_numbers(prr):
-    poses = _grid_poses(prr, 0.0, 0.05)[:40]
+    poses = grid_poses(prr, 0.0, 0.05)[:40]
     environment = {**os.environ, "PARERR_NO_NUMBA": "1"}
     output = subprocess.run(
         [sys.executable, "-c", _CHILD, json.dumps(poses.tolist())],
@@ -337,7 +327,7 @@ def test_parerr_no_numba_switches_to_numpy_with_the_same_numbers(prr):
 
 
 def test_newton_keeps_shapes_and_broadcasts(prr):
-    poses = _grid_poses(prr, 0.0, 0.05)[:6]
+    poses = grid_poses(prr, 0.0, 0.05)[:6]
     q = kinematics.inverse_kinematics(prr, poses)
     single, converged = kinematics.direct_kinematics_newton(prr, q[0], poses[0])
     assert single.shape == (3,) and converged.shape == () and bool(converged)

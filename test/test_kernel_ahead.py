@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import actuated_prismatic_rpr, mixed_design
-from test_fast_paths import _grid_poses
+from support import actuated_prismatic_rpr, grid_poses, mixed_design
 
 from parerr_ros.accuracy import Status, compiled_available, kernel_build, load_design
 
@@ -33,7 +32,7 @@ def test_ahead_kernel_is_the_jit_kernel_to_the_bit(which):
     design = {"mixed": mixed_design, "rpr-prismatic": actuated_prismatic_rpr}.get(
         which, lambda: load_design(which)
     )()
-    poses = _grid_poses(design, design.orientations[0], 0.004, stretch=1.15)
+    poses = grid_poses(design, design.orientations[0], 0.004, stretch=1.15)
     poses[::53, 0] = np.nan  # invalid, unreachable and singular poses too
     extreme = [[1e308, 1e308, 1e308], [0.0, 0.0, 1e300], [-1e-300, 5e-324, 0.0], [0.0, 0.0, np.pi]]
     poses = np.vstack([poses, extreme])
@@ -146,10 +145,10 @@ _KERNEL_OUTPUT = """
 import sys
 import numpy as np
 sys.path.insert(0, "test")
-from test_kernel_ahead import _grid_poses
+from support import grid_poses
 from parerr_ros.accuracy import kernel_build, load_design
 design = load_design("paper-3prr")
-poses = _grid_poses(design, 0.0, 0.004, 1.15)
+poses = grid_poses(design, 0.0, 0.004, 1.15)
 kernel = kernel_build.jit_kernels().corner_poses
 fout, iout, stats = kernel_build.corner_kernel_outputs(kernel, design, poses)
 np.savez(sys.argv[1], fout=fout, iout=iout, stats=stats)
