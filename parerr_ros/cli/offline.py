@@ -119,7 +119,7 @@ def cmd_robots(args, parser) -> int:
 def cmd_pose(args, parser) -> int:
     design = load_design_warned(args.robot)
     if args.poses is not None:
-        poses = _read_poses_csv(args.poses, parser)
+        poses = read_poses_csv(args.poses, parser)
         result = local_max_errors(design, poses, args.method, args.edge_points)
         for index in range(len(result)):
             print(json.dumps(result.record(index)))
@@ -213,7 +213,7 @@ def _compute_map(args, design, phi):
         )
 
 
-def _read_poses_csv(path: Path, parser) -> np.ndarray:
+def read_poses_csv(path: Path, parser) -> np.ndarray:
     """Poses (N, 3) [m, m, rad] from a CSV with columns x [m], y [m] and exactly one of
     phi [rad] or phi_deg [degrees]."""
     try:

@@ -86,7 +86,7 @@ def cmd_check_path(args, parser) -> int:
         waypoints_from_columns,
     )
     from . import progress
-    from .offline import _read_poses_csv
+    from .offline import read_poses_csv
     from .output import load_design_warned
 
     for name in ("max_step", "max_step_orientation"):
@@ -103,7 +103,7 @@ def cmd_check_path(args, parser) -> int:
     step_orientation = args.max_step_orientation
     if step_orientation is None:
         step_orientation = args.max_step / design.platform_lever
-    poses = _read_poses_csv(args.poses, parser)
+    poses = read_poses_csv(args.poses, parser)
     try:
         waypoints = waypoints_from_columns(poses[:, 0], poses[:, 1], poses[:, 2])
         path = densify_path(waypoints, args.max_step, step_orientation)
