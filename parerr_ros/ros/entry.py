@@ -27,6 +27,8 @@ from __future__ import annotations
 import signal
 import sys
 
+from . import critical
+
 INTERRUPTED_LINE = "parerr_node: interrupted during start-up"
 
 
@@ -47,10 +49,11 @@ class _Interrupts:
     def _on_sigint(self, signum, frame) -> None:
         if not self.pending:
             self.pending = True
-            if _in_compiler_callback(frame):
-                # raised inside numba's/llvmlite's ctypes callbacks (a kernel compiling at
-                # start-up), CPython would print "Exception ignored ..." and drop it: only
-                # recorded, and raised at the start-up's next check instead
+            if critical.active() or _in_compiler_callback(frame):
+                # inside a critical section (a worker spawning), or numba's/llvmlite's ctypes
+                # callbacks (a kernel compiling at start-up, where CPython would print
+                # "Exception ignored ..." and drop it): only recorded, and raised at the
+                # start-up's next check instead
                 return
             raise KeyboardInterrupt
 
@@ -101,7 +104,11 @@ def run(args: list[str] | None = None) -> int:
             executor.spin()
         except ExternalShutdownException:  # SIGTERM (rclpy's handler) while spinning
             pass
-    except KeyboardInterrupt:
+    except BaseException as error:
+        # a Ctrl-C during start-up, also when a library turned it into another exception
+        # (rclpy's C-extension import wraps it in an ImportError)
+        if not (isinstance(error, KeyboardInterrupt) or interrupts.pending):
+            raise
         if not spinning:
             _close(node)
             return interrupted_during_start_up()
@@ -122,6 +129,16 @@ def _close(node) -> None:
     if node is not None:
         node.close()
         node.destroy_node()
+    # a node interrupted inside its constructor never closed the worker it had spawned: stop
+    # it now, while it may still be starting (left alone, it would read this process's
+    # queues after they are gone and print a traceback)
+    multiprocessing = sys.modules.get("multiprocessing")
+    if multiprocessing is not None:
+        children = multiprocessing.active_children()
+        for child in children:
+            child.terminate()
+        for child in children:
+            child.join(timeout=5.0)
     rclpy.try_shutdown()
 
 

@@ -20,6 +20,8 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from queue import Empty
 
+from . import critical
+
 __all__ = [
     "BrokenProcessPool",
     "ComputeWorker",
@@ -118,7 +120,7 @@ class ComputeWorker:
             initializer=_init_worker,
             initargs=(os.getpid(), self._progress_queue, self._cancel_job),
         )
-        with _sigint_blocked():
+        with critical.section(), _sigint_blocked():
             self._executor.submit(int)  # spawns the process
 
     def submit(self, function: Callable, *args) -> Future:
