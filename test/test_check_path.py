@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from support import wait_until
 
 from parerr_ros.accuracy import Status, local_max_errors
 from parerr_ros.accuracy.trajectory import (
@@ -313,13 +314,6 @@ class ActionHarness:
         self.node.destroy_node()
         self.tester.destroy_node()
         rclpy.shutdown(context=self.context)
-
-
-def wait_until(predicate, timeout=60.0, what=""):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.01)
 
 
 def check_result_against_core(result, design, waypoints, step_position, step_orientation, limits):

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import least_squares
+from support import wait_until
 
 from parerr_ros.accuracy import Status
 from parerr_ros.accuracy.joint_readings import (
@@ -339,15 +340,6 @@ class JointHarness:
         self.node.destroy_node()
         self.tester.destroy_node()
         rclpy.shutdown(context=self.context)
-
-
-def wait_until(predicate, timeout=60.0, what=""):
-    import time
-
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.01)
 
 
 @pytest.fixture
