@@ -113,9 +113,17 @@ def test_cancel_is_honoured_and_goals_run_in_order(server):
     from action_msgs.msg import GoalStatus
 
     feedback = []
-    first = send(server, feedback, "A", phi=0.0, resolution=0.001, method="edges")
+    # A is long on any machine (about 10x the nodes of the 0.0007 m map above, which lasts
+    # over 1.5 s): the cancel must reach it while it runs, not after it has finished.
+    first = send(server, feedback, "A", phi=0.0, resolution=0.0003, method="edges")
     second = send(server, feedback, "B", phi=0.0, resolution=0.005, method="corners")
-    time.sleep(1.5)
+    deadline = time.monotonic() + 30.0
+    while not (
+        any(tag == "A" and not f.queued for tag, _, f in feedback)
+        and any(tag == "B" and f.queued for tag, _, f in feedback)
+    ):
+        assert time.monotonic() < deadline, "A never ran, or B never reported its place"
+        time.sleep(0.01)
     queued = [f for tag, _, f in feedback if tag == "B" and f.queued]
     assert queued and queued[-1].goals_ahead == 1
     assert not any(tag == "B" and not f.queued for tag, _, f in feedback), "B ran before A"
