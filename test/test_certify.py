@@ -23,7 +23,7 @@ import support
 
 from parerr_ros.accuracy import load_design, local_max_errors
 from parerr_ros.accuracy.cell_bounds import CellReason
-from parerr_ros.accuracy.interval_kinematics import gradient_enclosure
+from parerr_ros.accuracy.interval_kinematics import gradient_enclosure, hessian_enclosure
 from parerr_ros.accuracy.intervals import Interval, arctan2
 from parerr_ros.accuracy.workspace import DiskWorkspace
 from parerr_ros.maps.certify import certify
@@ -177,12 +177,11 @@ def _mp_gradient(design, x, y, phi):
     return rows
 
 
-@pytest.mark.parametrize("which", ["3prr", "3rpr", "mixed", "lengths"])
-def test_gradient_enclosures_contain_mpmath_values(which):
+def _random_boxes(which, seed, count):
+    """(design, rng, centres (count, 3), half widths (count, 3), the boxes as Intervals):
+    random pose boxes in the case's region, half widths from 1e-7 to 1e-3."""
     make, centre, radius, _ = CASES[which]
-    design = make()
-    rng = np.random.default_rng(3)
-    count = 40
+    rng = np.random.default_rng(seed)
     centres = np.column_stack(
         [
             centre[0] + rng.uniform(-radius, radius, count),
@@ -192,6 +191,13 @@ def test_gradient_enclosures_contain_mpmath_values(which):
     )
     half = rng.uniform(1e-7, 1e-3, (count, 3))
     boxes = [Interval(centres[:, k] - half[:, k], centres[:, k] + half[:, k]) for k in range(3)]
+    return make(), rng, centres, half, boxes
+
+
+@pytest.mark.parametrize("which", ["3prr", "3rpr", "mixed", "lengths"])
+def test_gradient_enclosures_contain_mpmath_values(which):
+    design, rng, centres, half, boxes = _random_boxes(which, seed=3, count=40)
+    count = len(centres)
     lo, hi, _, _, degenerate = gradient_enclosure(design, *boxes)
     checked = 0
     for n in range(count):
@@ -206,6 +212,33 @@ def test_gradient_enclosures_contain_mpmath_values(which):
                     assert lo[n, i, k] <= float(value.a) and float(value.b) <= hi[n, i, k]
             checked += 1
     assert checked >= 60
+
+
+@pytest.mark.parametrize("which", ["3prr", "3rpr", "mixed", "lengths"])
+def test_hessian_enclosures_contain_mpmath_values(which):
+    """The jets' second derivatives over random boxes contain central differences, at 50
+    digits, of mpmath's gradient (step 1e-20: truncation 1e-40, rounding 1e-30)."""
+    design, rng, centres, half, boxes = _random_boxes(which, seed=5, count=30)
+    count = len(centres)
+    lo, hi = hessian_enclosure(design, *boxes)
+    step = mpmath.mpf("1e-20")
+    checked = 0
+    for n in range(count):
+        if not np.isfinite(lo[n]).all():
+            continue
+        point = [mpmath.mpf(float(v)) for v in centres[n] + half[n] * rng.uniform(-1, 1, 3)]
+        for k in range(3):
+            ahead, behind = list(point), list(point)
+            ahead[k] += step
+            behind[k] -= step
+            rows_ahead = _mp_gradient(design, *(mpmath.iv.mpf(v) for v in ahead))
+            rows_behind = _mp_gradient(design, *(mpmath.iv.mpf(v) for v in behind))
+            for i in range(3):
+                for j in range(3):
+                    value = (rows_ahead[i][j].mid - rows_behind[i][j].mid) / (2 * step)
+                    assert lo[n, i, j, k] <= value <= hi[n, i, j, k], (n, i, j, k)
+        checked += 1
+    assert checked >= 20
 
 
 def test_interval_primitives_contain_mpmath_values():

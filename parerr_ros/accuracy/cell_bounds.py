@@ -37,10 +37,10 @@ import numpy as np
 from .design import RobotDesign
 from .interval_kinematics import (
     gradient_enclosure,
+    hessian_enclosure,
     joint_difference,
     limits_crossed,
     point_jacobian,
-    pose_boxes,
 )
 from .intervals import Interval
 from .intervals import outward_down as _down
@@ -80,28 +80,8 @@ _LABELS = {
 }
 
 
-def _krawczyk(design, centre, inverse, difference_mid, difference_rad, trial):
-    """Krawczyk's test on X = centre +- D for the equations g(p) = v, v in an interval V with
-    g(centre) - V = difference (mid, rad), all (N, 3). Returns (proven (N,), K radius about
-    the point centre - Y mid (N, 3), that point (N, 3), |I - Y G(X)| (N, 3, 3))."""
-    shift = np.einsum("nij,nj->ni", inverse, difference_mid)
-    shift_rad = np.abs(inverse) @ difference_rad[..., None]
-    shift_rad = shift_rad[..., 0]
-    rounding = ROUNDING_MARGIN * (np.abs(inverse) @ np.abs(difference_mid)[..., None])[..., 0]
-    g_lo, g_hi, _, _, degenerate = gradient_enclosure(
-        design, *pose_boxes(centre, trial), joints=False
-    )
-    magnitude = _contraction_magnitude(inverse, g_lo, g_hi)
-    radius = (shift_rad + rounding + np.einsum("nij,nj->ni", magnitude, trial)) * (
-        1.0 + ROUNDING_MARGIN
-    )
-    reach = (np.abs(shift) + radius) * (1.0 + ROUNDING_MARGIN)
-    proven = ~degenerate & np.isfinite(reach).all(axis=1) & (reach < trial).all(axis=1)
-    return proven, radius, centre - shift, magnitude
-
-
 #: Newton steps (in joint space, with the point inverse) towards the centre solution.
-NEWTON_STEPS = 8
+NEWTON_STEPS = 5
 
 _CORNER_SIGNS = np.array([[1.0 if (i >> b) & 1 else -1.0 for b in range(3)] for i in range(8)])
 
@@ -136,25 +116,29 @@ def item_bounds(
     """Certified bounds over items: ``cells`` (N, 6) as x_lo, x_hi, y_lo, y_hi, phi_lo,
     phi_hi [m, rad] and joint-error sub-boxes ``dq_lo``, ``dq_hi`` (N, 3) [rad or m].
 
-    With d* the error at the item's centre (p_c, dq_c) and Y = (dg/dp)^-1 at p_c + d*, the
-    error of (p0, dq) is d = d* + delta where g(p0 + d* + delta) - g(p0) = dq. By the mean value
-    theorem, w = g(p0 + d*) - g(p0) lies in G2 d* (G2 over the hull of cell and cell + d*) and
-    in dq_c + n + (G_a - G_b)(p0 - p_c) (n = g(p_c + d*) - g(p_c) - dq_c, Newton's residual,
-    G_a over cell + d*, G_b over the cell): in the intersection [w] of both enclosures. With
-    g(p0 + d* + delta) - g(p0 + d*) = G1 delta, G1 in G(E), E = cell + d* + [-D, D]:
+    With d* the error at the item's centre (p_c, dq_c), u = p0 - p_c, v = dq - dq_c and
+    Y = (dg/dp)^-1 at p_c + d*, the error of (p0, dq) is d = d* + delta, where
 
-        delta = Y (dq - dq_c) + c0 + rho,  c0 = Y (dq_c - mid [w]),
-        |rho| <= s + |I - Y G(E)| K,  s = |Y| rad [w],
+        delta = Y (v - n - S u) + (I - Y G1) delta,
 
-    and Krawczyk's test |c0| + |Y| r + s + |I - Y G(E)| D = K < D
+    n = g(p_c + d*) - g(p_c) - dq_c (Newton's residual), S u = w(u) - w(0) for
+    w(u) = g(p0 + d*) - g(p0), and G1 in G(E), E = cell + d* + [-D, D]. The slope S lies in
+    sum_k H_k d*_k (H_k = d(dg/dp)/dp_k over the hull of cell and cell + d*), so Y S = P + [-R, R]
+    with P a point matrix; and |I - Y G(E)| has a plain and a mean-value enclosure (about the
+    centre of E, with H_k over E), of which the smaller is used. Krawczyk's test
+
+        K = |Y n| + |P| h + R h + |Y| r + |I - Y G(E)| D  <  D
+
     proves that delta is unique in [-D, D] and lies in [-K, K]. The bound is the largest norm
-    of d* + c0 + Y (dq - dq_c) over the 8 corners of the sub-box, plus |rho|.
+    of the affine part d* - Y n + Y v - P u over the 64 vertices of the item (u, v), plus the
+    remainder |Y| rad n + R h + |I - Y G(E)| K.
     """
     count = cells.shape[0]
     x, y, phi = (Interval.hull(cells[:, 2 * k], cells[:, 2 * k + 1]) for k in range(3))
     centre = np.stack([x.mid, y.mid, phi.mid], axis=1)
+    half = np.stack([_half_width(v) for v in (x, y, phi)], axis=1)  # h
     dq_centre = 0.5 * (dq_lo + dq_hi)
-    dq_half = _up(np.maximum(dq_hi - dq_centre, dq_centre - dq_lo))
+    dq_half = _up(np.maximum(dq_hi - dq_centre, dq_centre - dq_lo))  # r
 
     b_lo, b_hi, q_cell, unreachable, degenerate = gradient_enclosure(design, x, y, phi)
     limits = limits_crossed(design, q_cell)
@@ -171,75 +155,45 @@ def item_bounds(
             )
         _, _, inverse = point_jacobian(design, star)
         centre_error = star - centre
-    inverse_abs = np.abs(inverse)
     usable = np.isfinite(inverse).all(axis=(1, 2)) & np.isfinite(centre_error).all(axis=1)
     centre_error = np.where(usable[:, None], centre_error, 0.0)
     inverse = np.where(usable[:, None, None], inverse, 0.0)
     inverse_abs = np.abs(inverse)
+    moved_point = centre + centre_error  # p_c + d*, the centre of E and Y's point
 
-    # w = g(p0 + d*) - g(p0) over the cell, enclosed two ways and intersected:
-    # (1) one mean value over the hull of cell and cell + d*: w in G2 d* (tight for small d*);
-    # (2) w = dq_c + n + (G_a - G_b)(p0 - p_c), n = g(p_c + d*) - g(p_c) - dq_c Newton's
-    #     residual, G_a in G(cell + d*), G_b in G(cell) (tight for small cells: it shrinks with
-    #     the cell, not with |d*|^2, so large errors near singularities still get tight bounds)
-    half = np.stack([_half_width(v) for v in (x, y, phi)], axis=1)
-    error_abs = np.abs(centre_error)
-    hull = [
-        Interval(
-            _down(np.minimum(v.lo, v.lo + centre_error[:, k])),
-            _up(np.maximum(v.hi, v.hi + centre_error[:, k])),
+    # n = g(p_c + d*) - g(p_c) - dq_c, from an enclosure of g at the float point p_c + d*
+    m_lo, m_hi, q_moved, _, _ = gradient_enclosure(
+        design, *[Interval.point(v) for v in moved_point.T]
+    )
+    at_centre = _contraction_magnitude(inverse, m_lo, m_hi)  # |I - Y G(p_c + d*)|
+    residual = joint_difference(design, q_moved, target)
+    residual_mid = residual.mid
+    residual_image = np.einsum("nij,nj->ni", inverse, residual_mid)  # Y n
+    residual_spread = np.einsum("nij,nj->ni", inverse_abs, _half_width(residual))
+
+    slope, slope_radius, slope_degenerate = _slope_image(
+        design, inverse, x, y, phi, centre_error, b_lo, b_hi
+    )
+    slope_abs = np.abs(slope)
+    linear_abs = np.einsum("nij,nj->ni", inverse_abs, dq_half)  # |Y| r
+    fixed = (
+        np.abs(residual_image)
+        + residual_spread
+        + np.einsum("nij,nj->ni", slope_abs + slope_radius, half)
+        + linear_abs
+        + ROUNDING_MARGIN
+        * (
+            np.einsum("nij,nj->ni", inverse_abs, np.abs(residual_mid))
+            + np.einsum("nij,nj->ni", slope_abs, half)
         )
-        for k, v in enumerate((x, y, phi))
-    ]
-    g2_lo, g2_hi, _, _, hull_degenerate = gradient_enclosure(design, *hull, joints=False)
-    g2_mid = 0.5 * (g2_lo + g2_hi)
-    g2_rad = _up(np.maximum(g2_hi - g2_mid, g2_mid - g2_lo))
-    first_mid = np.einsum("nij,nj->ni", g2_mid, centre_error)
-    first_rad = (
-        np.einsum("nij,nj->ni", g2_rad, error_abs)
-        + ROUNDING_MARGIN * np.einsum("nij,nj->ni", np.abs(g2_mid), error_abs)
     ) * (1.0 + ROUNDING_MARGIN)
-    moved = [
-        Interval(_down(v.lo + centre_error[:, k]), _up(v.hi + centre_error[:, k]))
-        for k, v in enumerate((x, y, phi))
-    ]
-    a_lo, a_hi, _, _, moved_degenerate = gradient_enclosure(design, *moved, joints=False)
-    slope_change = np.maximum(np.abs(a_hi - b_lo), np.abs(a_lo - b_hi))  # |G_a - G_b| bound
-    # g at p_c + d* as the exact sum (a tiny box: the float sum is rounded)
-    moved_point = centre + centre_error
-    _, _, q_moved, _, _ = gradient_enclosure(
-        design,
-        *[Interval(_down(moved_point[:, k]), _up(moved_point[:, k])) for k in range(3)],
-    )
-    newton_residual = joint_difference(design, q_moved, target)
-    second_mid = dq_centre + newton_residual.mid
-    second_rad = (
-        _half_width(newton_residual)
-        + np.einsum("nij,nj->ni", slope_change, half)
-        + ROUNDING_MARGIN * np.abs(second_mid)
-    ) * (1.0 + ROUNDING_MARGIN)
-    w_lo = _down(np.maximum(first_mid - first_rad, second_mid - second_rad))
-    w_hi = _up(np.minimum(first_mid + first_rad, second_mid + second_rad))
-    w_mid = 0.5 * (w_lo + w_hi)
-    w_rad = _up(np.maximum(w_hi - w_mid, w_mid - w_lo))
-    offset = np.einsum("nij,nj->ni", inverse, dq_centre - w_mid)  # c0
-    rounding = ROUNDING_MARGIN * np.einsum(
-        "nij,nj->ni", inverse_abs, np.abs(dq_centre) + np.abs(w_mid)
-    )
-    spread = np.einsum("nij,nj->ni", inverse_abs, w_rad)
-    fixed = (np.abs(offset) + rounding + spread + np.einsum("nij,nj->ni", inverse_abs, dq_half)) * (
-        1.0 + ROUNDING_MARGIN
-    )
-    # an empty intersection would mean a broken enclosure: never certify then
-    usable &= (w_lo <= w_hi).all(axis=1)
-    g2_degenerate = moved_degenerate | hull_degenerate
 
     trial = INFLATION * fixed + 1e-300
     proven = np.zeros(count, dtype=bool)
     box_radius = np.full((count, 3), np.nan)
     enclosure_radius = np.full((count, 3), np.nan)
     contraction = np.full((count, 3, 3), np.nan)
-    pending = usable & ~(unreachable | degenerate | limits | g2_degenerate)
+    pending = usable & ~(unreachable | degenerate | limits | slope_degenerate)
     pending &= np.isfinite(fixed).all(axis=1)
     for _ in range(KRAWCZYK_TRIES):
         index = np.flatnonzero(pending)
@@ -252,8 +206,9 @@ def item_bounds(
             )
             for k, v in enumerate((x, y, phi))
         ]
-        e_lo, e_hi, _, _, e_degenerate = gradient_enclosure(design, *grown, joints=False)
-        magnitude = _contraction_magnitude(inverse[index], e_lo, e_hi)
+        magnitude, e_degenerate = _contraction_over(
+            design, inverse[index], grown, moved_point[index], at_centre[index]
+        )
         radius = (fixed[index] + np.einsum("nij,nj->ni", magnitude, trial[index])) * (
             1.0 + ROUNDING_MARGIN
         )
@@ -268,31 +223,23 @@ def item_bounds(
         bigger = np.where(np.isfinite(radius[~ok]), radius[~ok], 0.0)
         trial[retry] = INFLATION * np.maximum(bigger, trial[retry])
 
-    remainder = (spread + rounding + np.einsum("nij,nj->ni", contraction, enclosure_radius)) * (
-        1.0 + ROUNDING_MARGIN
+    remainder = (
+        residual_spread
+        + np.einsum("nij,nj->ni", slope_radius, half)
+        + np.einsum("nij,nj->ni", contraction, enclosure_radius)
+    ) * (1.0 + ROUNDING_MARGIN)
+    position, orientation = _affine_maxima(
+        centre_error - residual_image, inverse, slope, half, dq_half, remainder
     )
-    linear_centre = centre_error + offset
-    corners = dq_half[:, None, :] * _CORNER_SIGNS  # (N, 8, 3)
-    linear = linear_centre[:, None, :] + np.einsum("nij,nvj->nvi", inverse, corners)
-    scale = np.abs(linear_centre) + np.einsum("nij,nj->ni", inverse_abs, dq_half)
-    planar = np.hypot(linear[..., 0], linear[..., 1]).max(axis=1)
-    position = (
-        planar
-        + np.hypot(remainder[:, 0], remainder[:, 1])
-        + ROUNDING_MARGIN * np.hypot(scale[:, 0], scale[:, 1])
-    ) * (1.0 + ROUNDING_MARGIN)
-    orientation = (
-        np.abs(linear_centre[:, 2])
-        + np.einsum("nj,nj->n", inverse_abs[:, 2, :], dq_half)
-        + remainder[:, 2]
-        + ROUNDING_MARGIN * scale[:, 2]
-    ) * (1.0 + ROUNDING_MARGIN)
     dq_image = np.hypot(inverse[:, 0, :], inverse[:, 1, :]) * dq_half
 
     reason = np.zeros(count, dtype=np.int8)
     reason[~proven] = CellReason.NOT_PROVEN
-    reason[~proven & _determinant_sign_changes(design, x, y, phi)] = CellReason.TYPE2
-    reason[degenerate | (g2_degenerate & ~proven)] = CellReason.TYPE1
+    unproven = np.flatnonzero(~proven)
+    if unproven.size:
+        changes = _determinant_sign_changes(design, x[unproven], y[unproven], phi[unproven])
+        reason[unproven[changes]] = CellReason.TYPE2
+    reason[degenerate | (slope_degenerate & ~proven)] = CellReason.TYPE1
     reason[limits] = CellReason.JOINT_LIMITS
     reason[unreachable] = CellReason.UNREACHABLE
     proven = reason == CellReason.CERTIFIED
@@ -305,6 +252,115 @@ def item_bounds(
         enclosure_radius=enclosure_radius,
         dq_image=dq_image,
     )
+
+
+def _slope_image(design, inverse, x, y, phi, centre_error, b_lo, b_hi):
+    """Y S = P + [-R, R] for the slopes S of u -> g(p_c + u + d*) - g(p_c + u) over the cell:
+    (P (N, 3, 3), R (N, 3, 3), degenerate (N,)).
+
+    S lies in sum_k H_k d*_k, H_k = d(dg/dp)/dp_k over the hull of cell and cell + d* (each
+    entry of G(p + d*) - G(p) is a mean value of its gradient along the segment); where that
+    enclosure cannot be made, P = 0 and R = |Y| |G(cell + d*) - G(cell)| (plain enclosures)."""
+    hull = [
+        Interval(
+            _down(np.minimum(v.lo, v.lo + centre_error[:, k])),
+            _up(np.maximum(v.hi, v.hi + centre_error[:, k])),
+        )
+        for k, v in enumerate((x, y, phi))
+    ]
+    h_lo, h_hi = hessian_enclosure(design, *hull)
+    h_mid = 0.5 * (h_lo + h_hi)
+    h_rad = _up(np.maximum(h_hi - h_mid, h_mid - h_lo))
+    error_abs = np.abs(centre_error)
+    along_mid = np.einsum("nijk,nk->nij", h_mid, centre_error)
+    along_rad = (
+        np.einsum("nijk,nk->nij", h_rad, error_abs)
+        + ROUNDING_MARGIN * np.einsum("nijk,nk->nij", np.abs(h_mid), error_abs)
+    ) * (1.0 + ROUNDING_MARGIN)
+    inverse_abs = np.abs(inverse)
+    slope = inverse @ along_mid
+    slope_radius = (
+        inverse_abs @ along_rad + ROUNDING_MARGIN * (inverse_abs @ np.abs(along_mid))
+    ) * (1.0 + ROUNDING_MARGIN)
+    hessian_ok = np.isfinite(slope).all(axis=(1, 2)) & np.isfinite(slope_radius).all(axis=(1, 2))
+
+    slope = np.where(hessian_ok[:, None, None], slope, 0.0)
+    degenerate = np.zeros(len(slope), dtype=bool)
+    fallback = np.flatnonzero(~hessian_ok)
+    if fallback.size:
+        moved = [
+            Interval(
+                _down(v.lo[fallback] + centre_error[fallback, k]),
+                _up(v.hi[fallback] + centre_error[fallback, k]),
+            )
+            for k, v in enumerate((x, y, phi))
+        ]
+        a_lo, a_hi, _, _, degenerate[fallback] = gradient_enclosure(design, *moved, joints=False)
+        # |G_a - G_b| bound
+        change = np.maximum(np.abs(a_hi - b_lo[fallback]), np.abs(a_lo - b_hi[fallback]))
+        slope_radius[fallback] = (inverse_abs[fallback] @ change) * (1.0 + ROUNDING_MARGIN)
+    return slope, slope_radius, degenerate
+
+
+def _contraction_over(design, inverse, grown, centre_point, at_centre):
+    """An upper bound of |I - Y G(p)| over the boxes ``grown`` (x, y, phi Intervals), (N, 3, 3):
+    the smaller of the plain enclosure and the mean-value one about ``centre_point`` (N, 3),
+    a point of each box: G(p) in G(c) + sum_k H_k(E) (p - c)_k, with |I - Y G(c)| bounded by
+    ``at_centre``. Also (N,) degenerate."""
+    e_lo, e_hi, _, _, degenerate = gradient_enclosure(design, *grown, joints=False)
+    plain = _contraction_magnitude(inverse, e_lo, e_hi)
+    reach = np.stack(
+        [
+            _up(np.maximum(v.hi - centre_point[:, k], centre_point[:, k] - v.lo))
+            for k, v in enumerate(grown)
+        ],
+        axis=1,
+    )
+    h_lo, h_hi = hessian_enclosure(design, *grown)
+    h_mid = 0.5 * (h_lo + h_hi)
+    h_rad = _up(np.maximum(h_hi - h_mid, h_mid - h_lo))
+    inverse_abs = np.abs(inverse)
+    # |Y H_k| <= |Y mid H_k| + |Y| rad H_k, summed over k with the box's reach along p_k
+    product = np.einsum("nil,nljk->nijk", inverse, h_mid)
+    spread = np.einsum("nil,nljk->nijk", inverse_abs, h_rad + ROUNDING_MARGIN * np.abs(h_mid))
+    mean_value = at_centre + np.einsum(
+        "nijk,nk->nij", (np.abs(product) + spread) * (1.0 + ROUNDING_MARGIN), reach
+    ) * (1.0 + ROUNDING_MARGIN)
+    mean_value = np.where(np.isfinite(mean_value), mean_value, np.inf)
+    return np.minimum(plain, mean_value), degenerate
+
+
+def _affine_maxima(constant, inverse, slope, half, dq_half, remainder):
+    """Upper bounds of |d_xy| and |d_phi| over an item, d = constant + Y v - P u + rho with
+    |u| <= h, |v| <= r, |rho| <= remainder: the affine part's largest norm is at one of the 64
+    vertices (a norm of an affine map is convex), and each sum is rounded up."""
+    signs = _CORNER_SIGNS
+    joint_corners = np.einsum("nij,nvj->nvi", inverse, dq_half[:, None, :] * signs)  # (N, 8, 3)
+    pose_corners = np.einsum("nij,nvj->nvi", slope, half[:, None, :] * signs)  # (N, 8, 3)
+    planar_sq = sum(
+        (
+            constant[:, None, None, axis]
+            + joint_corners[:, :, None, axis]
+            - pose_corners[:, None, :, axis]
+        )
+        ** 2
+        for axis in (0, 1)
+    )  # (N, 8, 8): the squared planar norm at each vertex pair
+    planar = np.sqrt(planar_sq.reshape(len(constant), -1).max(axis=1))
+    scale = (
+        np.abs(constant)
+        + np.einsum("nij,nj->ni", np.abs(inverse), dq_half)
+        + np.einsum("nij,nj->ni", np.abs(slope), half)
+    )
+    position = (
+        planar
+        + np.hypot(remainder[:, 0], remainder[:, 1])
+        + ROUNDING_MARGIN * np.hypot(scale[:, 0], scale[:, 1])
+    ) * (1.0 + ROUNDING_MARGIN)
+    orientation = (scale[:, 2] + remainder[:, 2] + ROUNDING_MARGIN * scale[:, 2]) * (
+        1.0 + ROUNDING_MARGIN
+    )
+    return position, orientation
 
 
 def _half_width(interval: Interval) -> np.ndarray:

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .design import RobotDesign
-from .intervals import Interval, arctan2
+from .interval_jets import Jet, arctan2
+from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
 from .kinematics import adjugate3, det3
@@ -119,12 +120,32 @@ def gradient_enclosure(
     return lo, hi, q, unreachable, degenerate
 
 
-def pose_boxes(centre: np.ndarray, radius: np.ndarray) -> list[Interval]:
-    """The boxes centre +- radius (N, 3), outward rounded, as x, y, phi Intervals."""
-    return [
-        Interval(_down(centre[:, k] - radius[:, k]), _up(centre[:, k] + radius[:, k]))
-        for k in range(3)
-    ]
+def hessian_enclosure(design: RobotDesign, x: Interval, y: Interval, phi: Interval):
+    """Second derivatives of the inverse kinematics over the boxes ``x x y x phi`` (arrays
+    (N,)): (lo, hi) (N, 3, 3, 3), entry [n, i, j, k] enclosing d^2 q_i / dp_j dp_k (p = x, y,
+    phi), the derivative along p_k of the gradient row :func:`gradient_enclosure` encloses.
+    NaN entries where an enclosure cannot be made (a division by an interval holding 0)."""
+    x, y, phi = (Jet.variable(v, k) for k, v in enumerate((x, y, phi)))
+    cos_phi, sin_phi = phi.cos(), phi.sin()
+    legs = [leg_enclosure(leg, x, y, cos_phi, sin_phi, joints=False) for leg in design.legs]
+    bounds = []
+    for side in ("lo", "hi"):
+        bounds.append(
+            np.stack(
+                [
+                    np.stack(
+                        [
+                            np.stack([getattr(d, side) for d in entry.derivatives], axis=-1)
+                            for entry in leg.gradient
+                        ],
+                        axis=-2,
+                    )
+                    for leg in legs
+                ],
+                axis=-3,
+            )
+        )
+    return bounds[0], bounds[1]
 
 
 def revolute_joints(design: RobotDesign) -> np.ndarray:

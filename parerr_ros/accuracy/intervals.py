@@ -97,6 +97,8 @@ class Interval:
 
     def __add__(self, other) -> Interval:
         other = _as_interval(other)
+        if other is NotImplemented:
+            return NotImplemented
         return Interval(_down(self.lo + other.lo), _up(self.hi + other.hi))
 
     __radd__ = __add__
@@ -106,13 +108,18 @@ class Interval:
 
     def __sub__(self, other) -> Interval:
         other = _as_interval(other)
+        if other is NotImplemented:
+            return NotImplemented
         return Interval(_down(self.lo - other.hi), _up(self.hi - other.lo))
 
     def __rsub__(self, other) -> Interval:
-        return _as_interval(other) - self
+        other = _as_interval(other)
+        return NotImplemented if other is NotImplemented else other - self
 
     def __mul__(self, other) -> Interval:
         other = _as_interval(other)
+        if other is NotImplemented:
+            return NotImplemented
         a, b = self.lo * other.lo, self.lo * other.hi
         c, d = self.hi * other.lo, self.hi * other.hi
         low = np.minimum(np.minimum(a, b), np.minimum(c, d))
@@ -124,6 +131,8 @@ class Interval:
     def __truediv__(self, other) -> Interval:
         """Division; NaN bounds where the divisor's interval contains 0."""
         other = _as_interval(other)
+        if other is NotImplemented:
+            return NotImplemented
         with np.errstate(divide="ignore", invalid="ignore"):
             inverse_lo = _down(1.0 / other.hi)
             inverse_hi = _up(1.0 / other.lo)
@@ -132,7 +141,8 @@ class Interval:
         return self * inverse
 
     def __rtruediv__(self, other) -> Interval:
-        return _as_interval(other) / self
+        other = _as_interval(other)
+        return NotImplemented if other is NotImplemented else other / self
 
     def square(self) -> Interval:
         """x^2 (tighter than x * x: never negative)."""
@@ -211,10 +221,14 @@ def arctan2(y: Interval, x: Interval) -> Interval:
     )
 
 
-def _as_interval(value) -> Interval:
+def _as_interval(value):
+    """An Interval for a number or array; NotImplemented for other operands (jets of
+    :mod:`.interval_jets`), so that Python asks their reflected operation."""
     if isinstance(value, Interval):
         return value
-    return Interval.point(value)
+    if isinstance(value, int | float | np.ndarray | np.number):
+        return Interval.point(value)
+    return NotImplemented
 
 
 #: The outward steps, for the callers that round their own float results outwards.
