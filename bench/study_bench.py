@@ -54,7 +54,7 @@ import numpy as np  # noqa: E402
 from figures import failures, report, spread  # noqa: E402
 
 from parerr_ros.accuracy import design_from_mapping, local_max_errors  # noqa: E402
-from parerr_ros.studies import load_study, scoring  # noqa: E402
+from parerr_ros.studies import corners_first, load_study, scoring, tasks  # noqa: E402
 from parerr_ros.studies.params import candidate_mapping  # noqa: E402
 from parerr_ros.studies.runner import SPREAD, StudyRunner, dask_client  # noqa: E402
 from parerr_ros.studies.table import ResultsTable  # noqa: E402
@@ -99,10 +99,10 @@ def stages(batch, settings, repeats: int) -> dict[str, list[float]]:
             "corner kernel (IK + 8 corners, every node)",
             lambda d=design, p=poses: local_max_errors(d, p, "corners", backend="compiled"),
         )
-        values = scoring._values_of(corners)
+        values = corners_first.node_values_of(corners)
         nodes = cpu(
             "decisive nodes (selection)",
-            lambda v=values, b=blocks: scoring.decisive_nodes(v, b),
+            lambda v=values, b=blocks: corners_first.decisive_nodes(v, b),
         )
         cpu(
             "auto on the decisive nodes (conditions, edges)",
@@ -142,14 +142,14 @@ def stage_lines(where: str, times: dict[str, list[float]]) -> None:
 
 def bench_stages(batch, settings, repeats: int, client) -> None:
     """Section 1: in this process and in a worker; transfer; the no-op round trip."""
-    client.run(scoring.keep_freed_memory)  # as score_batch does on a worker's first task
+    client.run(tasks.keep_freed_memory)  # as score_batch does on a worker's first task
     report("stages", f"one design, thread CPU time, min of {repeats} repeats; {load_text()}")
     stage_lines("in-process", stages(batch, settings, repeats))
     worker_times = list(client.run(stages, batch, settings, repeats).values())[0]
     stage_lines("inside a Dask worker", worker_times)
     arguments = pickle.dumps((batch, settings))
     started = time.perf_counter()
-    rows = scoring.score_batch(batch, settings)
+    rows = tasks.score_batch(batch, settings)
     scored = time.perf_counter() - started
     result = pickle.dumps(rows)
     started = time.perf_counter()
@@ -177,7 +177,7 @@ def bench_rates(spec, batch, settings, value_sets, repeats: int) -> None:
     rates, cpu = [], []
     for _ in range(repeats):
         started, started_cpu = time.perf_counter(), time.thread_time()
-        scoring.score_batch(batch, settings)
+        tasks.score_batch(batch, settings)
         rates.append(len(batch) / (time.perf_counter() - started))
         cpu.append((time.thread_time() - started_cpu) / len(batch) * 1e3)
     report(
@@ -188,7 +188,7 @@ def bench_rates(spec, batch, settings, value_sets, repeats: int) -> None:
     )
     for workers in (1, 2):
         with dask_client(workers=workers) as client:
-            client.run(scoring.score_batch, batch[:2], settings)  # warm every worker
+            client.run(tasks.score_batch, batch[:2], settings)  # warm every worker
             rates, inside = [], []
             for _ in range(repeats):
                 with tempfile.TemporaryDirectory() as folder:
@@ -338,7 +338,7 @@ def main() -> int:
         out = bench_study(study_runs, check, Path(scratch))
         value_sets = study_designs(out, designs)
     batch = [(f"d{i}", v, candidate_mapping(spec, v)) for i, v in enumerate(value_sets)]
-    scoring.score_batch(batch[:2], settings)  # warm-up (kernel cache loads)
+    tasks.score_batch(batch[:2], settings)  # warm-up (kernel cache loads)
     with dask_client(workers=1) as client:
         bench_stages(batch[: 4 if args.quick else 8], settings, 2 if args.quick else 3, client)
     bench_rates(spec, batch, settings, value_sets, repeats)

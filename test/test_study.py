@@ -26,7 +26,8 @@ from parerr_ros.accuracy.kinematics import inverse_kinematics
 from parerr_ros.studies import StudyError, run_study, study_from_mapping
 from parerr_ros.studies.params import apply_family, family_defaults
 from parerr_ros.studies.pareto import pareto_front
-from parerr_ros.studies.scoring import ScoringSettings, score_batch
+from parerr_ros.studies.scoring import ScoringSettings
+from parerr_ros.studies.tasks import score_batch
 
 VENV_BIN = Path(sys.executable).parent
 PHI10 = math.radians(10.0)
@@ -501,13 +502,13 @@ def test_corners_first_scores_equal_auto_on_every_node(monkeypatch, edge_excess)
     auto's edges hold the worst position error; also with no edge excess allowed (the
     design then falls back to auto on every node)."""
     from parerr_ros.accuracy import compiled_available
-    from parerr_ros.studies import scoring
+    from parerr_ros.studies import corners_first, scoring
     from parerr_ros.studies.params import candidate_mapping
 
     if not compiled_available():
         pytest.skip("the shortcut runs with the compiled kernel only")
     if edge_excess is not None:
-        monkeypatch.setattr(scoring, "EDGE_EXCESS", edge_excess)
+        monkeypatch.setattr(corners_first, "EDGE_EXCESS", edge_excess)
     spec = rpr_spec()
     settings = ScoringSettings(spec.orientations, spec.step, spec.method)
     for eps in (2.0e-4, 5.0e-4):
@@ -525,7 +526,7 @@ def test_decisive_nodes_are_few():
     """The shortcut analyses with auto only a small share of the nodes (it would be no
     faster otherwise); every order statistic's node is among them."""
     from parerr_ros.accuracy import compiled_available
-    from parerr_ros.studies import scoring
+    from parerr_ros.studies import corners_first, scoring
     from parerr_ros.studies.params import candidate_mapping
 
     if not compiled_available():
@@ -536,13 +537,13 @@ def test_decisive_nodes_are_few():
     poses = scoring.required_poses(design, settings)
     blocks = [slice(0, len(poses) // 2), slice(len(poses) // 2, len(poses))]
     corners = local_max_errors(design, poses, "corners", backend="compiled")
-    values = scoring._values_of(corners)
-    nodes = scoring.decisive_nodes(values, blocks)
+    values = corners_first.node_values_of(corners)
+    nodes = corners_first.decisive_nodes(values, blocks)
     assert 0 < nodes.size < 0.2 * len(poses)
     full = local_max_errors(design, poses, "auto", backend="compiled")
     ok = np.flatnonzero(full.status == Status.OK)
     order = ok[np.argsort(full.max_position_error[ok], kind="stable")]
-    for rank in (*scoring.percentile_ranks(ok.size), ok.size - 1):
+    for rank in (*corners_first.percentile_ranks(ok.size), ok.size - 1):
         assert order[rank] in nodes
 
 

@@ -16,10 +16,11 @@ metadata ``offered_qos_profiles`` and ``topic_type_hash``.
 - :mod:`.reader`: :func:`read_log_info`, :func:`iter_messages`, :func:`iter_service_calls`, also
   for files whose writer was killed.
 - :mod:`.recovery`: :func:`recover`, a finalized copy of such a file (or of a damaged one).
-- :mod:`._scan`: the bounded reader under both: lengths checked before anything is read, a
-  record or a chunk's decompressed content over :data:`MAX_RECORD_BYTES` (128 MiB) refused
-  (:class:`LogLimitError`), a non-MCAP file refused (:class:`NotMcapError`), damaged chunks
-  skipped and counted, the read resumed at the next intact chunk.
+- :mod:`._scan`: the bounded reader under both: a non-MCAP file refused
+  (:class:`NotMcapError`), damaged chunks skipped and counted, the read resumed at the next
+  intact chunk; over :mod:`._records`: one record's bytes, lengths checked before anything is
+  read, a record or a chunk's decompressed content over :data:`MAX_RECORD_BYTES` (128 MiB)
+  refused (:class:`LogLimitError`).
 
 Services: each service is logged as two plain topics, ``<service>/request`` typed
 ``<pkg>/srv/<Srv>_Request`` and ``<service>/response`` typed ``<pkg>/srv/<Srv>_Response``; a request
@@ -39,7 +40,8 @@ deserialize with ``reader.typestore.deserialize_cdr(raw, normalize_msgtype(conn.
 KeyError for these two topics (it would for any convention carrying service types).
 """
 
-from ._scan import MAX_RECORD_BYTES, LogFormatError, LogLimitError, NotMcapError
+from ._records import MAX_RECORD_BYTES, LogFormatError, LogLimitError, NotMcapError
+from .design_record import DESIGN_METADATA_KEYS, DESIGN_METADATA_NAME
 from .qos import offered_qos_profiles
 from .reader import (
     LoggedMessage,
@@ -57,8 +59,6 @@ from .writer import (
     DEFAULT_FLUSH_INTERVAL_S,
     DEFAULT_MAX_QUEUE_BYTES,
     DEFAULT_MAX_QUEUE_MESSAGES,
-    DESIGN_METADATA_KEYS,
-    DESIGN_METADATA_NAME,
     McapLogWriter,
 )
 

@@ -27,7 +27,8 @@ from typing import Any, NamedTuple
 
 from mcap.records import Channel, Header, Message, Metadata, Schema
 
-from ._scan import LogFormatError, ScanReport, scan_records
+from ._records import LogFormatError
+from ._scan import ScanReport, scan_records
 from .types import MESSAGE_ENCODING, PROFILE, deserialize, message_class, service_topics
 
 
@@ -78,7 +79,7 @@ class LogScan:
         return self.scan.lost_data or self.skipped > 0
 
 
-def _problem_text(path, result: LogScan) -> str | None:
+def problem_text(path, result: LogScan) -> str | None:
     """One honest sentence on what the read did not get, or None for an intact, closed log."""
     scan = result.scan
     parts = []
@@ -135,7 +136,7 @@ def scan_log(path: str | os.PathLike[str], result: LogScan) -> Iterator[Message]
                 )
             result.profile, result.library = record.profile, record.library
     result.complete = result.scan.complete
-    result.problem = _problem_text(path, result)
+    result.problem = problem_text(path, result)
 
 
 def read_log_info(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -165,7 +166,7 @@ def read_log_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     result.orphans = sum(
         entry[0] for channel_id, entry in stats.items() if channel_id not in result.channels
     )
-    result.problem = _problem_text(path, result)
+    result.problem = problem_text(path, result)
     if result.problem:
         warnings.warn(result.problem, TruncatedLogWarning, stacklevel=2)
     topics = []
@@ -242,7 +243,7 @@ def _iter_decoded(
                 result.undecodable += 1
                 continue
             yield topic, type_name, msg, message
-    result.problem = _problem_text(path, result)
+    result.problem = problem_text(path, result)
     if result.problem:
         warnings.warn(result.problem, TruncatedLogWarning, stacklevel=3)
 

@@ -17,7 +17,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from ._scan import scan_records
-from .reader import LogScan, _problem_text
+from .reader import LogScan, problem_text
 from .types import PROFILE
 from .writer import DEFAULT_CHUNK_SIZE, library_string
 
@@ -85,7 +85,7 @@ def recover(
     return {
         "message_count": result.message_count,
         "complete": result.complete,
-        "problem": _problem_text(path_in, result),
+        "problem": problem_text(path_in, result),
         "damaged_chunks": scan.damaged_chunks,
         "bytes_skipped": scan.bytes_skipped,
         "tail_bytes": scan.tail_bytes,

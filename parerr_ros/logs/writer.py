@@ -1,8 +1,9 @@
 """The MCAP log writer: rosbag2-compatible files, written by a background thread.
 
-The caller's side (:meth:`McapLogWriter.write_serialized` and friends) only checks the topic,
-numbers the message and puts it in a bounded queue; a background thread does the MCAP encoding
-and the file I/O. So a callback that logs never waits for the disk:
+The caller's side (:meth:`McapLogWriter.write_serialized` and friends) only checks the topic
+(the registry of :mod:`.topics`), numbers the message and puts it in a bounded queue; a
+background thread (:mod:`._sink`) does the MCAP encoding and the file I/O. So a callback that
+logs never waits for the disk:
 
 - When the queue is full (the disk or the thread cannot keep up), the message is not queued and
   is counted in :attr:`McapLogWriter.dropped`.
@@ -28,22 +29,19 @@ Records: ``log_time`` = receive time, ``publish_time`` = send time, both ns sinc
 write order of messages with equal times). Chunks are uncompressed by default, as rosbag2 writes
 them; ``compression="zstd"`` (or ``"lz4"``) compresses them, and rosbags and mcap-ros2-support
 still decode every channel. :meth:`McapLogWriter.add_design_metadata` writes the ``parerr``
-metadata record (design YAML text, method, edge points, eps, versions) that makes a log
-self-describing. :meth:`McapLogWriter.close` returns the error that kept the file from being
-complete (None when it is), so a disk that fills at shutdown is reported. No ``rosbag2``
-metadata record: rosbag2 reads MCAP files without one (Humble bags have none)
-and a hand-written ``BagMetadata`` YAML could only get out of step with rosbag2's schema.
+metadata record (:mod:`.design_record`: design YAML text, method, edge points, eps, versions)
+that makes a log self-describing. :meth:`McapLogWriter.close` returns the error that kept the
+file from being complete (None when it is), so a disk that fills at shutdown is reported. No
+``rosbag2`` metadata record: rosbag2 reads MCAP files without one (Humble bags have none) and a
+hand-written ``BagMetadata`` YAML could only get out of step with rosbag2's schema.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import os
 import threading
 import time
 import weakref
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -51,36 +49,14 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 from mcap.writer import Writer as _McapWriter
 
 from ._sink import Sink
-from .qos import offered_qos_profiles
-from .types import (
-    PROFILE,
-    message_definition,
-    normalize_type,
-    serialize,
-    service_topics,
-    type_hash,
-    type_name_of,
-)
+from .design_record import DESIGN_METADATA_NAME, design_metadata
+from .topics import Topic, TopicTable
+from .types import PROFILE, normalize_type, serialize, service_topics, type_name_of
 
 DEFAULT_CHUNK_SIZE = 64 * 1024  # bytes; small so a killed writer loses little (rosbag2: 768 KiB)
 DEFAULT_FLUSH_INTERVAL_S = 1.0  # max age of unflushed data [s]
 DEFAULT_MAX_QUEUE_MESSAGES = 100_000  # messages waiting for the writer thread
 DEFAULT_MAX_QUEUE_BYTES = 256 * 1024 * 1024  # their payload [bytes]
-
-#: Name of the metadata record :meth:`McapLogWriter.add_design_metadata` writes.
-DESIGN_METADATA_NAME = "parerr"
-#: Its keys (all values are text).
-DESIGN_METADATA_KEYS = (
-    "design_yaml",
-    "method",
-    "edge_points",
-    "eps",
-    "parerr_version",
-    "ros_distro",
-    "robot",
-    "design_name",
-    "pose_type",
-)
 
 COMPRESSION = {
     "none": CompressionType.NONE,
@@ -98,13 +74,6 @@ def library_string() -> str:
     except Exception:  # not installed as a distribution (e.g. run from a source tree)
         ours = "unknown"
     return f"parerr_ros {ours} logs; {LIBRARY_IDENTIFIER}"
-
-
-@dataclasses.dataclass
-class _Topic:
-    key: int  # our channel number; the thread maps it to the MCAP channel id
-    type_name: str
-    sequence: int = 0
 
 
 class McapLogWriter:
@@ -162,7 +131,7 @@ class McapLogWriter:
         self._lock = threading.Lock()
         self._sink = Sink(stream, writer, flush_interval_s, max_queue_messages, max_queue_bytes)
         self._finalizer = weakref.finalize(self, self._sink.close)
-        self._topics: dict[str, _Topic] = {}
+        self._topics = TopicTable(self._sink.put_control)
         self._message_count = 0
 
     # -- context manager ---------------------------------------------------------------------
@@ -199,7 +168,7 @@ class McapLogWriter:
     def topics(self) -> dict[str, str]:
         """Registered topics -> type names."""
         with self._lock:
-            return {name: t.type_name for name, t in self._topics.items()}
+            return self._topics.type_names()
 
     def _check_open(self) -> None:
         if self._sink.closed:
@@ -226,36 +195,7 @@ class McapLogWriter:
         name = type_name_of(type_name) if isinstance(type_name, type) else normalize_type(type_name)
         with self._lock:
             self._check_open()
-            self._topic_locked(topic, name, qos_depth, reliable, transient_local)
-
-    def _topic_locked(
-        self, topic: str, type_name: str, qos_depth: int, reliable: bool, transient_local: bool
-    ) -> _Topic:
-        if (known := self._topics.get(topic)) is not None:
-            if known.type_name != type_name:
-                raise ValueError(f"topic {topic!r} is already logged as {known.type_name}")
-            return known
-        if not topic.startswith("/"):
-            raise ValueError(f"topic names in a log are absolute: {topic!r}")
-        definition = message_definition(type_name).encode("utf-8")  # LookupError if unknown
-        metadata = {
-            "offered_qos_profiles": offered_qos_profiles(qos_depth, reliable, transient_local),
-            "topic_type_hash": type_hash(type_name),
-        }
-        entry = _Topic(len(self._topics) + 1, type_name)
-        self._sink.put_control(("topic", entry.key, topic, type_name, definition, metadata))
-        self._topics[topic] = entry
-        return entry
-
-    def _entry_locked(self, topic: str, type_name: str | None) -> _Topic:
-        entry = self._topics.get(topic)
-        if entry is None:
-            if type_name is None:
-                raise ValueError(f"topic {topic!r} is not registered: call add_topic first")
-            return self._topic_locked(topic, normalize_type(type_name), 10, True, False)
-        if type_name is not None and normalize_type(type_name) != entry.type_name:
-            raise TypeError(f"topic {topic!r} is logged as {entry.type_name}, got {type_name}")
-        return entry
+            self._topics.register(topic, name, qos_depth, reliable, transient_local)
 
     # -- writing -----------------------------------------------------------------------------
 
@@ -279,7 +219,7 @@ class McapLogWriter:
         """
         with self._lock:
             self._check_open()
-            entry = self._entry_locked(topic, type_name)
+            entry = self._topics.entry(topic, type_name)
             return self._queue_locked(entry, data, log_time_ns, publish_time_ns, None)
 
     def write(
@@ -318,7 +258,7 @@ class McapLogWriter:
         data = serialize(request)
         with self._lock:
             self._check_open()
-            entry = self._entry_locked(request_topic, type_name)
+            entry = self._topics.entry(request_topic, type_name)
             answered = self._topics.get(response_topic)
             if call_id is None:
                 call_id = max(entry.sequence, answered.sequence if answered else 0) + 1
@@ -338,12 +278,12 @@ class McapLogWriter:
         data = serialize(response)
         with self._lock:
             self._check_open()
-            entry = self._entry_locked(service_topics(service)[1], type_name)
+            entry = self._topics.entry(service_topics(service)[1], type_name)
             return self._queue_locked(entry, data, log_time_ns, publish_time_ns, int(call_id))
 
     def _queue_locked(
         self,
-        entry: _Topic,
+        entry: Topic,
         data: bytes,
         log_time_ns: int | None,
         publish_time_ns: int | None,
@@ -361,44 +301,13 @@ class McapLogWriter:
         self._message_count += 1
         return True
 
-    def add_design_metadata(
-        self,
-        *,
-        design_yaml: str,
-        method: str,
-        edge_points: int,
-        eps: Sequence[float],
-        ros_distro: str,
-        robot: str = "",
-        design_name: str = "",
-        pose_type: str = "",
-        parerr_version: str | None = None,
-    ) -> dict[str, str]:
+    def add_design_metadata(self, **fields: Any) -> dict[str, str]:
         """Write the ``parerr`` metadata record that makes the log self-describing.
 
-        ``design_yaml``: the design file's text as it was loaded (``replay --verify`` rebuilds
-        the design from it, not from a path that may have changed); ``method`` and
-        ``edge_points`` as the node evaluates; ``eps``: the design's joint error bounds
-        [m or rad, per leg]; ``ros_distro``: e.g. ``"jazzy"``; ``robot``: what the user named
-        (built-in name or path); ``design_name``; ``pose_type`` (``PoseStamped``/``Pose2D``);
-        ``parerr_version`` defaults to this package's. Values are stored as text under
-        :data:`DESIGN_METADATA_KEYS` (``eps`` as a JSON list); returns that mapping.
+        ``fields``: the keyword arguments of :func:`.design_record.design_metadata` (the design's
+        YAML text, method, edge points, eps, ROS distribution ...); returns the record written.
         """
-        if not isinstance(design_yaml, str) or not design_yaml.strip():
-            raise ValueError("design_yaml must be the design's YAML text (non-empty)")
-        if parerr_version is None:
-            from .. import __version__ as parerr_version
-        record = {
-            "design_yaml": design_yaml,
-            "method": str(method),
-            "edge_points": str(int(edge_points)),
-            "eps": json.dumps([float(value) for value in eps]),
-            "parerr_version": str(parerr_version),
-            "ros_distro": str(ros_distro),
-            "robot": str(robot),
-            "design_name": str(design_name),
-            "pose_type": str(pose_type),
-        }
+        record = design_metadata(**fields)
         self.add_metadata(DESIGN_METADATA_NAME, record)
         return record
 

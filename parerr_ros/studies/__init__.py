@@ -2,9 +2,13 @@
 
 ROS-free; uses the numerical core through its public API only. Modules, one job each:
 
-``spec``      study YAML: parsing and validation (problems named by field path)
+``spec``      study YAML: parsing and validation (problems named by field path), with
+              ``spec_design`` (base design, required workspace, joints window),
+              ``spec_parameters`` (what varies) and ``spec_model`` (the settings)
 ``params``    candidate design mappings from parameter values (field paths, family)
 ``scoring``   one design's metrics over the required workspace; feasibility
+``corners_first``  the per-node values of a design (``auto`` on the decisive nodes only)
+``tasks``     the Dask tasks: a batch of designs scored, one row each, never raising
 ``search``    grid, Sobol / Latin hypercube, differential evolution
 ``runner``    Dask client and task submission, streaming rows into the table
 ``table``     the results table (Parquet), resumable

@@ -2,7 +2,7 @@
 
 Dask does all the scheduling: a :class:`~distributed.LocalCluster` (one single-threaded
 worker process per core) by default, or an existing cluster by scheduler address. A task is a
-batch of designs (:func:`.scoring.score_batch`); rows are stored as each task finishes.
+batch of designs (:func:`.tasks.score_candidates`); rows are stored as each task finishes.
 
 A call may ask for its designs to be spread over the cluster (``batch_size`` =
 :data:`SPREAD`, what the optimizer does with each generation): then each worker thread gets
@@ -22,8 +22,9 @@ import time
 from collections.abc import Callable, Iterator
 
 from .params import design_id
-from .scoring import CandidateBatch, ScoringSettings, judge, score_candidates
+from .scoring import ScoringSettings, judge
 from .table import ResultsTable
+from .tasks import CandidateBatch, score_candidates
 
 #: ``batch_size`` that spreads a call's designs over the cluster's worker threads.
 SPREAD = 0

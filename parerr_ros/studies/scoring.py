@@ -1,53 +1,25 @@
-"""Scoring one design over the required workspace, and judging its feasibility.
+"""One design's row over the required workspace, and its feasibility.
 
-:func:`score_batch` is what a Dask task runs: it never raises for a bad design, it returns a
-row whose ``status`` says what happened (``ok``, ``invalid`` or ``failed``) and why.
-Metrics are SI: errors in m and rad, strokes in each joint's unit (m or rad).
-
-With ``auto`` (and the compiled kernel) a design is scored corners first: the vectorized
-corner kernel gives every node's status, joints and corner maxima; ``auto`` itself (its
-section III conditions, and its edges where they fire) then runs only on the *decisive*
-nodes, those whose value can be a row's maximum or one of the two order statistics of its
-95th percentile (:func:`decisive_nodes`). Every number of the row is then the one a full
-``auto`` pass gives, to the last bit for the errors (see :data:`EDGE_EXCESS`).
+:func:`score_mapping` builds a design from its mapping and computes the row's metrics over the
+required workspace's grid nodes (:func:`required_poses`) from the per-node values of
+:func:`.corners_first.node_values` (``auto`` corners first); :func:`judge` says whether a row
+meets the study's constraints. The Dask tasks that call it are in :mod:`.tasks`. Metrics are SI:
+errors in m and rad, strokes in each joint's unit (m or rad).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import socket
-import time
-import traceback
 from dataclasses import dataclass
 
 import numpy as np
 
-from parerr_ros.accuracy import (
-    DesignError,
-    Status,
-    compiled_available,
-    design_from_mapping,
-    local_max_errors,
-    select_backend,
-)
+from parerr_ros.accuracy import Status, design_from_mapping
 from parerr_ros.accuracy.workspace import grid_points
 
-NODE_STATUSES = tuple(status.name.lower() for status in Status)
+from .corners_first import node_values
 
-#: Relative agreement assumed between the vectorized corner kernel's maxima and ``auto``'s
-#: corner maxima (the two Newton paths stop at different last bits: measured within 2.0e-11
-#: relative on 200 designs of the shipped study's table, 9250 nodes each).
-CORNER_AGREEMENT = 1e-9
-#: Absolute agreement assumed between the two kernels' Type 2 measures [1] (a nearly
-#: singular node's measure is a difference of products: measured within 8e-17).
-MEASURE_AGREEMENT = 1e-12
-#: Largest relative amount by which ``auto``'s value at a node is assumed to exceed its corner
-#: maximum (where its conditions send it to the edges). Measured: at most 4.9e-11 over the
-#: 4212 edge nodes of those 200 designs (exact edge maxima included). Each decisive node
-#: checks the assumption on itself: a node beyond it (or a status that differs) makes the
-#: design fall back to ``auto`` on every node.
-EDGE_EXCESS = 1e-3
+NODE_STATUSES = tuple(status.name.lower() for status in Status)
 
 
 @dataclass(frozen=True)
@@ -133,118 +105,6 @@ def cached_required_poses(design, settings: ScoringSettings) -> np.ndarray:
     return poses
 
 
-@dataclass
-class NodeValues:
-    """What a row needs of every node (N nodes): status, max position error [m] and max
-    orientation error [rad] (NaN where not OK), nominal joints (N, 3), Type 2 measure."""
-
-    status: np.ndarray
-    position: np.ndarray
-    orientation: np.ndarray
-    nominal_joints: np.ndarray
-    min_type2_measure: np.ndarray
-    decisive: int  # nodes analysed by the method itself (all of them without the shortcut)
-
-
-def _values_of(result) -> NodeValues:
-    ok = result.status == Status.OK
-    return NodeValues(
-        status=np.asarray(result.status),
-        position=np.where(ok, result.max_position_error, np.nan),
-        orientation=np.where(ok, result.max_orientation_error, np.nan),
-        nominal_joints=np.asarray(result.nominal_joints),
-        min_type2_measure=np.asarray(result.min_type2_measure),
-        decisive=len(ok),
-    )
-
-
-def percentile_ranks(count: int, q: float = 95.0) -> tuple[int, int]:
-    """The two order statistics (0-based ranks) numpy's linear percentile reads for count
-    values."""
-    virtual = (count - 1) * q / 100.0
-    low = int(math.floor(virtual))
-    return low, min(low + 1, count - 1)
-
-
-def _band(values: np.ndarray, subset: np.ndarray, ranks: tuple[int, ...]) -> np.ndarray:
-    """Nodes of ``subset`` (indices) that can hold the given order statistics of the true
-    values, when each true value lies in [v (1 - CORNER_AGREEMENT), v (1 + EDGE_EXCESS)]."""
-    chosen = values[subset]
-    low = chosen * (1.0 - CORNER_AGREEMENT)
-    high = chosen * (1.0 + EDGE_EXCESS)
-    if ranks == (len(subset) - 1,):  # the maximum: every low is below the largest high
-        return subset[high >= low.max()]
-    band_low = np.partition(low, min(ranks))[min(ranks)]
-    band_high = np.partition(high, max(ranks))[max(ranks)]
-    return subset[(high >= band_low) & (low <= band_high)]
-
-
-def decisive_nodes(values: NodeValues, blocks: list[slice]) -> np.ndarray:
-    """Indices of the nodes whose exact value can decide a row's order statistics: the
-    maxima of both errors overall and per orientation block, the two order statistics of
-    the position error's 95th percentile, and the smallest Type 2 measure.
-
-    Every other node is certainly below or above the band of the statistic it could affect,
-    so the statistic of an array holding exact values at these nodes (and the corner maxima
-    elsewhere) is the statistic of the exact values.
-    """
-    ok = np.flatnonzero(values.status == Status.OK)
-    found = []
-    if ok.size:
-        for array in (values.position, values.orientation):
-            found.append(_band(array, ok, (ok.size - 1,)))
-            for block in blocks:
-                inside = ok[(ok >= block.start) & (ok < block.stop)]
-                if inside.size:
-                    found.append(_band(array, inside, (inside.size - 1,)))
-        found.append(_band(values.position, ok, percentile_ranks(ok.size)))
-    # The smallest Type 2 measure, over every node that has one (OK or not).
-    measure = np.abs(values.min_type2_measure)
-    known = np.flatnonzero(np.isfinite(measure))
-    if known.size:
-        slack = measure[known] * CORNER_AGREEMENT + MEASURE_AGREEMENT
-        found.append(known[measure[known] - slack <= np.min(measure[known] + slack)])
-    return np.unique(np.concatenate(found)) if found else np.zeros(0, dtype=np.intp)
-
-
-def node_values(design, poses: np.ndarray, settings: ScoringSettings, blocks) -> NodeValues:
-    """The per-node values of one design, as ``settings.method`` gives them (see the module
-    docstring for ``auto``'s corners-first shortcut)."""
-    if settings.method != "auto" or not settings.corners_first or not compiled_available():
-        backend = select_backend(settings.method).NAME
-        result = local_max_errors(
-            design, poses, settings.method, settings.edge_points, backend=backend
-        )
-        return _values_of(result)
-    corners = _values_of(local_max_errors(design, poses, "corners", backend="compiled"))
-    nodes = decisive_nodes(corners, blocks)
-    if not nodes.size:  # no node OK: nothing for auto to decide
-        corners.decisive = 0
-        return corners
-    exact = local_max_errors(design, poses[nodes], "auto", settings.edge_points, backend="compiled")
-    exact_values = _values_of(exact)
-    ok = exact_values.status == Status.OK
-    with np.errstate(invalid="ignore", divide="ignore"):
-        assumption_holds = bool(np.array_equal(exact_values.status, corners.status[nodes]))
-        for mine, theirs in (
-            (exact_values.position, corners.position),
-            (exact_values.orientation, corners.orientation),
-        ):
-            ratio = mine[ok] / theirs[nodes][ok]
-            assumption_holds &= bool(
-                np.all((ratio >= 1.0 - CORNER_AGREEMENT) & (ratio <= 1.0 + EDGE_EXCESS))
-            )
-    if not assumption_holds:
-        return _values_of(
-            local_max_errors(design, poses, "auto", settings.edge_points, backend="compiled")
-        )
-    for name in ("position", "orientation", "min_type2_measure"):
-        getattr(corners, name)[nodes] = getattr(exact_values, name)
-    corners.nominal_joints[nodes] = exact_values.nominal_joints
-    corners.decisive = int(nodes.size)
-    return corners
-
-
 def joint_span(values: np.ndarray, revolute: bool) -> tuple[float, float]:
     """Smallest interval [low, high] holding every finite joint value (NaN, NaN if none).
 
@@ -278,7 +138,14 @@ def score_mapping(mapping: dict, settings: ScoringSettings) -> dict:
     blocks = [slice(k * per_orientation, (k + 1) * per_orientation) for k in range(count)]
     # Many designs per worker: the backend for a long-running caller (compiled when available),
     # the same for every design, whatever its number of poses.
-    result = node_values(design, poses, settings, blocks)
+    result = node_values(
+        design,
+        poses,
+        settings.method,
+        settings.edge_points,
+        blocks,
+        corners_first=settings.corners_first,
+    )
     ok = result.status == Status.OK
     position, orientation = result.position, result.orientation
     row: dict = {"n_nodes": int(len(poses))}
@@ -339,111 +206,6 @@ def _nanmax(values: np.ndarray) -> float:
 def _nanmin(values: np.ndarray) -> float:
     finite = values[np.isfinite(values)]
     return float(finite.min()) if finite.size else math.nan
-
-
-#: glibc's mallopt parameters (malloc.h) and the values a scoring process sets.
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-_TRIM_THRESHOLD = 256 << 20  # [bytes]: keep freed memory for the next design
-_MMAP_THRESHOLD = 32 << 20  # [bytes]: glibc's largest; a design's arrays come from the heap
-_malloc_tuned = False
-
-
-def keep_freed_memory() -> bool:
-    """Let this process reuse the memory of the last design's arrays (glibc only).
-
-    Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which also freezes glibc's
-    mmap threshold at 128 kB: each design's arrays of a few hundred kB (9250 nodes) were then
-    mapped and unmapped anew, about 360 page faults per design inside a worker against 4 in a
-    plain process. Set on the first task, so it holds on any cluster (``--scheduler`` too).
-    Returns whether the settings were applied.
-    """
-    global _malloc_tuned
-    if _malloc_tuned:
-        return True
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6")
-        applied = libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD) == 1
-        applied &= libc.mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD) == 1
-    except (OSError, AttributeError):  # not glibc: its defaults stand
-        applied = False
-    _malloc_tuned = True
-    return applied
-
-
-def score_batch(batch: list[tuple[str, dict, dict]], settings: ScoringSettings) -> list[dict]:
-    """Score designs ``(design_id, parameter values, mapping)``; one row each, never raises.
-
-    Runs on a Dask worker. The core's own threads are limited to one per task
-    (``PARERR_THREADS=1`` unless the worker's environment sets it), since Dask already runs
-    one task per worker thread.
-    """
-    os.environ.setdefault("PARERR_THREADS", "1")
-    keep_freed_memory()
-    worker = f"{socket.gethostname()}:{os.getpid()}"
-    rows = []
-    for identifier, values, mapping in batch:
-        started = time.perf_counter()
-        row = {"design_id": identifier, **values, "status": "ok", "reason": ""}
-        try:
-            row.update(score_mapping(mapping, settings))
-        except DesignError as error:
-            reasons = "; ".join(f"{path}: {why}" for path, why in error.problems)
-            row.update(status="invalid", reason=f"invalid design: {reasons}")
-        except Exception as error:  # noqa: BLE001 - any failure is recorded, not raised
-            last = traceback.extract_tb(error.__traceback__)[-1]
-            row.update(status="failed", reason=f"{type(error).__name__}: {error} ({last.name})")
-        row["seconds"] = time.perf_counter() - started
-        row["worker"] = worker
-        rows.append(row)
-    return rows
-
-
-class CandidateBatch:
-    """One task's designs as ``(design_id, parameter values)`` with their study spec; the task
-    builds the design mappings itself (:func:`score_candidates`).
-
-    An opaque object rather than a list of mappings: Dask walks every list, tuple and dict of a
-    task's arguments looking for futures (about 280,000 objects over the shipped study), and
-    the main process no longer deep-copies the base design for every candidate.
-    """
-
-    __slots__ = ("items", "spec")
-
-    def __init__(self, spec, items: list[tuple[str, dict[str, float]]]) -> None:
-        self.spec = spec
-        self.items = items
-
-    def __getstate__(self):
-        return self.spec, self.items
-
-    def __setstate__(self, state) -> None:
-        self.spec, self.items = state
-
-
-def score_candidates(batch: CandidateBatch, settings: ScoringSettings) -> list[dict]:
-    """:func:`score_batch` of a :class:`CandidateBatch`; one row each, never raises."""
-    from .params import candidate_mapping
-
-    rows = []
-    for identifier, values in batch.items:
-        try:
-            mapping = candidate_mapping(batch.spec, values)
-        except Exception as error:  # noqa: BLE001 - recorded, as score_batch does
-            rows.append(
-                {
-                    "design_id": identifier,
-                    **values,
-                    "status": "failed",
-                    "reason": f"candidate mapping: {type(error).__name__}: {error}",
-                    "seconds": 0.0,
-                    "worker": f"{socket.gethostname()}:{os.getpid()}",
-                }
-            )
-            continue
-        rows.extend(score_batch([(identifier, values, mapping)], settings))
-    return rows
 
 
 def judge(row: dict, constraints, labels: dict[str, str] | None = None) -> tuple[bool, str]:

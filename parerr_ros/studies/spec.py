@@ -1,7 +1,11 @@
-"""Study specs: parse and validate the YAML that describes a design study.
+"""Study specs: read and validate the YAML that describes a design study.
 
-Every problem is collected with its field path (``parameters[2].range: ...``) and reported
-together, like design files. All values are SI: m for lengths, rad for angles.
+This module reads the file and assembles the :class:`~.spec_model.StudySpec` section by
+section: the base design, the required workspace and the joints window in :mod:`.spec_design`,
+the parameters in :mod:`.spec_parameters`, the analysis, objective, certify, constraints and
+search settings here. Every problem is collected with its field path
+(``parameters[2].range: ...``) and reported together, like design files. All values are SI:
+m for lengths, rad for angles.
 
 YAML layout (``config/studies/paper_3prr.yaml`` is a full example)::
 
@@ -53,9 +57,7 @@ YAML layout (``config/studies/paper_3prr.yaml`` is a full example)::
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import math
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -63,36 +65,26 @@ from typing import Any
 
 import numpy as np
 
-from parerr_ros.accuracy import (
-    MAX_DESIGN_FILE_BYTES,
-    DesignError,
-    DesignWarning,
-    design_from_mapping,
-)
-from parerr_ros.accuracy.design import design_source, unknown_design_text
+from parerr_ros.accuracy import DesignWarning
 from parerr_ros.accuracy.field_check import short_repr
 from parerr_ros.accuracy.yaml_bounds import YamlBoundsError, load_bounded_yaml
 
-from .params import FAMILY, FAMILY_LEG_TYPES, PathError, get_path, parse_path
+from .spec_design import read_base, read_joints, read_workspace
 from .spec_model import (
     CERTIFIED_OBJECTIVE,
     CERTIFY_GAP,
     CERTIFY_SECONDS,
-    MAX_NODES,
     METHODS,
     METRICS,
     OBJECTIVES,
-    RESERVED_COLUMNS,
-    RESERVED_PREFIXES,
     STRATEGIES,
-    WINDOWS,
     Constraints,
     FieldCheck,
-    Parameter,
     Search,
     StudyError,
     StudySpec,
 )
+from .spec_parameters import read_parameters
 
 __all__ = ["StudyError", "StudySpec", "load_study", "study_from_mapping"]
 
@@ -155,11 +147,11 @@ def _study_from_mapping(data, source, folder, default_name) -> StudySpec:
     if not isinstance(name, str) or not name.strip():
         check.fail("name", f"must be a non-empty string (got {short_repr(name)})")
         name = default_name
-    base_text, base = _read_base(data.get("base"), folder, check)
-    region, orientations, step = _read_workspace(data.get("workspace", {}), base, check)
+    base_text, base = read_base(data.get("base"), folder, check)
+    region, orientations, step = read_workspace(data.get("workspace", {}), base, check)
     method, edge_points = _read_analysis(data.get("analysis", {}), check)
-    window, max_stroke = _read_joints(data.get("joints", {}), base, check)
-    parameters = _read_parameters(data.get("parameters"), base, check)
+    window, max_stroke = read_joints(data.get("joints", {}), base, check)
+    parameters = read_parameters(data.get("parameters"), base, check)
     objective = data.get("objective", "worst_position_error")
     if objective not in (*OBJECTIVES, CERTIFIED_OBJECTIVE):
         check.fail(
@@ -213,77 +205,6 @@ def _read_certify(data: Mapping, objective: Any, check: FieldCheck) -> tuple[flo
     return gap or CERTIFY_GAP, seconds or CERTIFY_SECONDS
 
 
-def _read_base(value: Any, folder: Path | None, check: FieldCheck) -> tuple[str, dict]:
-    if not isinstance(value, str) or not value.strip():
-        check.fail(
-            "base", f"required: a built-in design name or a design file (got {short_repr(value)})"
-        )
-        return "", {}
-    path = design_source(value, folder)
-    if not path.exists():
-        check.fail("base", unknown_design_text(value))
-        return value, {}
-    try:
-        mapping = load_bounded_yaml(path, max_bytes=MAX_DESIGN_FILE_BYTES)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", DesignWarning)
-            design_from_mapping(mapping, source=str(path))
-        for warning in caught:  # reported by the caller, named as fields of the base
-            if isinstance(warning.message, DesignWarning):
-                warning.message.where = f"base ({value}): {warning.message.path}"
-                warnings.warn(warning.message, stacklevel=1)
-    except YamlBoundsError as error:
-        check.fail("base", f"cannot read {path}: {error.reason}")
-        return value, {}
-    except DesignError as error:
-        for where, reason in error.problems:
-            check.fail(f"base: {where}", reason)
-        return value, {}
-    return value, mapping
-
-
-def _read_workspace(
-    value: Any, base: dict, check: FieldCheck
-) -> tuple[dict, tuple[float, ...], float]:
-    if not isinstance(value, Mapping):
-        check.fail("workspace", "must be a mapping with region, orientations and step")
-        return {}, (0.0,), 1.0
-    check.keys(value, "workspace", {"region", "orientations", "step"})
-    region = value.get("region", base.get("workspace"))
-    orientations = value.get("orientations", base.get("orientations", [0.0]))
-    step = check.number(value.get("step"), "workspace.step", positive=True) or 1.0
-    if base:
-        trial = {**base, "workspace": region, "orientations": orientations}
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", DesignWarning)
-                design = design_from_mapping(trial)
-            for warning in caught:  # only what the spec itself sets: the base's came above
-                path = getattr(warning.message, "path", "")
-                if path.startswith("orientations") and "orientations" in value:
-                    warning.message.where = f"workspace.{path}"
-                    warnings.warn(warning.message, stacklevel=1)
-                elif path.startswith("workspace") and "region" in value:
-                    warning.message.where = path.replace("workspace", "workspace.region", 1)
-                    warnings.warn(warning.message, stacklevel=1)
-        except DesignError as error:
-            for where, reason in error.problems:
-                if where.startswith("workspace"):
-                    check.fail(where.replace("workspace", "workspace.region", 1), reason)
-                elif where.startswith("orientations"):
-                    check.fail(f"workspace.{where}", reason)
-        else:
-            from parerr_ros.accuracy.workspace import grid_shape
-
-            height, width = grid_shape(design.workspace, step)
-            if height * width > MAX_NODES:
-                check.fail("workspace.step", f"{width} x {height} grid: more than {MAX_NODES}")
-    if not isinstance(orientations, list):
-        orientations = [0.0]
-    numbers = tuple(float(v) for v in orientations if isinstance(v, int | float))
-    return copy.deepcopy(region) if isinstance(region, Mapping) else {}, numbers, step
-
-
 def _read_analysis(value: Any, check: FieldCheck) -> tuple[str, int | None]:
     if not isinstance(value, Mapping):
         check.fail("analysis", "must be a mapping")
@@ -298,125 +219,6 @@ def _read_analysis(value: Any, check: FieldCheck) -> tuple[str, int | None]:
     if "edge_points" in value:
         edge_points = check.integer(value["edge_points"], "analysis.edge_points", 2)
     return method, edge_points
-
-
-def _read_joints(value: Any, base: dict, check: FieldCheck) -> tuple[str, tuple[float, ...]]:
-    inf3 = (math.inf,) * 3
-    if not isinstance(value, Mapping):
-        check.fail("joints", "must be a mapping")
-        return "placed", inf3
-    check.keys(value, "joints", {"window", "max_stroke"})
-    window = value.get("window", "placed")
-    if window not in WINDOWS:
-        check.fail("joints.window", f"must be placed or fixed (got {short_repr(window)})")
-    if "max_stroke" not in value:
-        if window != "placed" or not base:
-            return window, inf3
-        spans = []
-        for leg in base.get("legs", []):
-            low, high = leg.get("joint_limits", [-math.inf, math.inf])
-            spans.append(float(high - low))
-        return window, tuple(spans) if len(spans) == 3 else inf3
-    stroke = value["max_stroke"]
-    if isinstance(stroke, list):
-        if len(stroke) != 3:
-            check.fail("joints.max_stroke", f"must be one number or 3 (got {len(stroke)})")
-            return window, inf3
-        items = [
-            check.number(s, f"joints.max_stroke[{k}]", positive=True) for k, s in enumerate(stroke)
-        ]
-        return window, tuple(s or math.inf for s in items)
-    number = check.number(stroke, "joints.max_stroke", positive=True)
-    return window, (number or math.inf,) * 3
-
-
-def _read_parameters(value: Any, base: dict, check: FieldCheck) -> tuple[Parameter, ...]:
-    if not isinstance(value, list) or not value:
-        check.fail("parameters", "must be a non-empty list of parameters")
-        return ()
-    parameters: list[Parameter] = []
-    leg_types = {leg.get("type") for leg in base.get("legs", [])} if base else set()
-    for index, item in enumerate(value):
-        where = f"parameters[{index}]"
-        if not isinstance(item, Mapping):
-            check.fail(where, "must be a mapping with path or family, and range or values")
-            continue
-        check.keys(item, where, {"path", "family", "range", "values", "points", "name"})
-        parameter = _read_parameter(item, where, base, leg_types, check)
-        if parameter is None:
-            continue
-        if parameter.label in RESERVED_COLUMNS or parameter.label.startswith(RESERVED_PREFIXES):
-            check.fail(
-                f"{where}.name", f"{short_repr(parameter.label)} is a results column; rename it"
-            )
-            continue
-        if parameter.label in {p.label for p in parameters}:
-            check.fail(where, f"{short_repr(parameter.label)} is already a parameter")
-            continue
-        parameters.append(parameter)
-    return tuple(parameters)
-
-
-def _read_parameter(item, where, base, leg_types, check: FieldCheck) -> Parameter | None:
-    if ("path" in item) == ("family" in item):
-        check.fail(where, "needs exactly one of path (a design field) or family")
-        return None
-    kind = "path" if "path" in item else "family"
-    target = item[kind]
-    if kind == "family":
-        if target not in FAMILY:
-            check.fail(
-                f"{where}.family", f"must be one of {', '.join(FAMILY)} (got {short_repr(target)})"
-            )
-            return None
-        needs = FAMILY_LEG_TYPES.get(target)
-        if base and len(leg_types) != 1:
-            check.fail(f"{where}.family", "family parameters need three legs of one type")
-            return None
-        if base and needs is not None and leg_types != {needs}:
-            check.fail(f"{where}.family", f"{target} applies to {needs} legs only")
-            return None
-    else:
-        try:
-            tokens = parse_path(target)
-            if base:
-                found = get_path(base, tokens)
-                if any(isinstance(v, bool) or not isinstance(v, int | float) for v in found):
-                    raise PathError(f"{target} is not a number in the base design ({found})")
-        except PathError as error:
-            check.fail(f"{where}.path", str(error))
-            return None
-    label = item.get("name", target)
-    if not isinstance(label, str) or not label:
-        check.fail(f"{where}.name", "must be a non-empty string")
-        return None
-    points = None
-    if "points" in item:
-        points = check.integer(item["points"], f"{where}.points", 1)
-    if ("range" in item) == ("values" in item):
-        check.fail(where, "needs exactly one of range: [low, high] or values: [...]")
-        return None
-    if "range" in item:
-        pair = item["range"]
-        if not isinstance(pair, list) or len(pair) != 2:
-            check.fail(f"{where}.range", f"must be [low, high] (got {short_repr(pair)})")
-            return None
-        low = check.number(pair[0], f"{where}.range[0]")
-        high = check.number(pair[1], f"{where}.range[1]")
-        if low is None or high is None:
-            return None
-        if low >= high:
-            check.fail(f"{where}.range", f"low must be below high (got {short_repr(pair)})")
-            return None
-        return Parameter(label, kind, target, low=low, high=high, points=points)
-    values = item["values"]
-    if not isinstance(values, list) or not values:
-        check.fail(f"{where}.values", "must be a non-empty list of numbers")
-        return None
-    numbers = [check.number(v, f"{where}.values[{k}]") for k, v in enumerate(values)]
-    if any(n is None for n in numbers):
-        return None
-    return Parameter(label, kind, target, values=tuple(numbers))
 
 
 def _read_constraints(value: Any, max_stroke, check: FieldCheck) -> Constraints:
