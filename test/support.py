@@ -271,6 +271,82 @@ def wait_measuring_peak(process: subprocess.Popen, timeout: float) -> tuple[int 
     return process.returncode, peak
 
 
+def json_from_child_without_numba(code: str, *args: str) -> object:
+    """Run ``python -c code args`` from the checkout's root with ``PARERR_NO_NUMBA=1`` (the
+    numpy backend everywhere); what it printed, parsed as JSON."""
+    import json
+    import os
+
+    output = subprocess.run(
+        [sys.executable, "-c", code, *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "PARERR_NO_NUMBA": "1"},
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    return json.loads(output.stdout)
+
+
+# ------------------------------------------------------------------ the single-pose path
+
+
+def mixed_poses(design, phi_deg: float, step: float) -> np.ndarray:
+    """Grid poses inside and outside the workspace (unreachable, singular ones among them),
+    plus poses with a NaN or infinite value."""
+    poses = grid_poses(design, math.radians(phi_deg), step, stretch=1.6)
+    bad = [[math.nan, 0.0, 0.0], [0.0, math.inf, 0.0], [0.0, 0.0, -math.inf], [10.0, 10.0, 0.0]]
+    return np.vstack([poses, bad])
+
+
+def result_differences(single, batch) -> list[str]:
+    """The fields where two ``PoseResult`` differ: value (NaN equal to NaN) or type."""
+    import dataclasses
+
+    from parerr_ros.accuracy import PoseResult
+
+    found = []
+    for item in dataclasses.fields(PoseResult):
+        mine, theirs = getattr(single, item.name), getattr(batch, item.name)
+        if type(mine) is not type(theirs):
+            found.append(f"{item.name}: type {type(mine).__name__} != {type(theirs).__name__}")
+            continue
+        pairs = zip(mine, theirs, strict=True) if isinstance(mine, tuple) else [(mine, theirs)]
+        for a, b in pairs:
+            if type(a) is not type(b):
+                found.append(f"{item.name}: element type {type(a).__name__} != {type(b).__name__}")
+            elif isinstance(a, float):
+                if not (a == b or (math.isnan(a) and math.isnan(b))):
+                    found.append(f"{item.name}: {a!r} != {b!r}")
+            elif a != b:
+                found.append(f"{item.name}: {a!r} != {b!r}")
+    return found
+
+
+def single_pose_mismatches(design, poses, method, backend=None):
+    """Every pose through ``SinglePoseEvaluator`` against the batch path's ``PoseResult``
+    (test_single_pose.py, in-process and in a PARERR_NO_NUMBA child): (backend, mismatches,
+    statuses seen, methods used seen)."""
+    from parerr_ros.accuracy import SinglePoseEvaluator, local_max_errors
+
+    evaluator = SinglePoseEvaluator(design, method, backend=backend)
+    batch = local_max_errors(design, poses, method, backend=evaluator.backend)
+    mismatches, statuses, used = [], set(), set()
+    for n, pose in enumerate(poses):
+        single = evaluator.evaluate(*pose.tolist())
+        expected = batch.pose_result(n)
+        if evaluator.backend == "numpy":
+            # numpy's vectorized solves may round a pose differently beside others: the same
+            # pose alone through the batch path is the bit-for-bit reference.
+            expected = local_max_errors(design, pose, method, backend="numpy").pose_result(0)
+        problems = result_differences(single, expected)
+        if problems:
+            mismatches.append((pose.tolist(), problems))
+        statuses.add(single.status)
+        used.update((single.position_method, single.orientation_method))
+    return evaluator.backend, mismatches, statuses, used
+
+
 # ------------------------------------------------------------------ designs for the tests
 
 

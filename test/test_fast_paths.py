@@ -5,13 +5,16 @@ import dataclasses
 import json
 import math
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from support import actuated_prismatic_rpr, grid_poses, mixed_design
+from support import (
+    actuated_prismatic_rpr,
+    grid_poses,
+    json_from_child_without_numba,
+    mixed_design,
+)
 
 from parerr_ros.accuracy import (
     PoseResult,
@@ -307,16 +310,7 @@ print(json.dumps({"available": compiled_available(),
 
 def test_parerr_no_numba_switches_to_numpy_with_the_same_numbers(prr):
     poses = grid_poses(prr, 0.0, 0.05)[:40]
-    environment = {**os.environ, "PARERR_NO_NUMBA": "1"}
-    output = subprocess.run(
-        [sys.executable, "-c", _CHILD, json.dumps(poses.tolist())],
-        capture_output=True,
-        text=True,
-        check=True,
-        env=environment,
-        cwd=ROOT,
-    )
-    child = json.loads(output.stdout)
+    child = json_from_child_without_numba(_CHILD, json.dumps(poses.tolist()))
     assert child["available"] is False and child["compiled"] is False
     here = local_max_errors(prr, poses, "auto")
     for n, record in enumerate(child["records"]):

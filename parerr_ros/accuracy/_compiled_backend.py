@@ -1,12 +1,14 @@
-"""The compiled backend (numba kernel): packing, threads, and the one decoder of its output.
+"""The compiled backend (numba kernel): packing, threads, and the decoders of its output.
 
 The kernel (:mod:`._kernel_analysis` on :mod:`._kernel_legs`; :mod:`._kernel_corners` for
-``corners``) analyses a block of poses; this module feeds it blocks on a thread pool (the
-kernel releases the GIL), and :func:`decode`
-turns its flat output columns into :class:`.results.PoseErrors`, with the same statuses, texts
-and method descriptions as the numpy backend. Same function names as :mod:`._numpy_backend`;
-chosen by :func:`.methods.select_backend` (``corners``, ``edges`` and ``auto`` only).
-``PARERR_THREADS=n`` limits the threads.
+``corners``) analyses a block of poses; this module feeds it blocks on a thread pool (the kernel
+releases the GIL), and :func:`decode` turns its flat output columns into
+:class:`.results.PoseErrors`, with the same statuses, texts and method descriptions as the numpy
+backend; :func:`decode_pose` turns one pose's output row into the :class:`.results.PoseResult`
+the single-pose path returns (the same values as that pose's :class:`.results.PoseErrors` row,
+without building one). Same function names as :mod:`._numpy_backend`; chosen by
+:func:`.methods.select_backend` (``corners``, ``edges`` and ``auto`` only). ``PARERR_THREADS=n``
+limits the threads.
 
 numba is imported with the JIT kernels, on first use: ``corners`` runs the same kernel
 compiled ahead of time (:mod:`.kernel_build`) when ``make setup`` built it, without numba.
@@ -45,8 +47,18 @@ from ._kernel_layout import (
 )
 from .box import box_edge_interiors
 from .design import RobotDesign
+from .edge_maxima import refine_edge_values
 from .kernel_build import ahead_corner_kernel, jit_kernels, numba_disabled
-from .results import PoseErrors, detail_text
+from .results import (
+    METHOD_USED_BY_CODE,
+    STATUS_BY_CODE,
+    MethodUsed,
+    PoseErrors,
+    PoseResult,
+    Status,
+    detail_text,
+    method_description,
+)
 
 NAME = "compiled"
 
@@ -205,23 +217,90 @@ def local_max_errors(
     return decode(design, poses, method, edge_points, fout, iout)
 
 
+#: Codes the single-pose path compares the kernel's row with (plain ints: cheaper than enums).
+_OK = int(Status.OK)
+_EDGES = int(MethodUsed.EDGES)
+
+
 def pose_evaluator(design: RobotDesign, method: str, edge_points: int):
-    """A function (x, y, phi) -> :class:`PoseErrors` of that one pose, at the lowest latency
-    (no threads; the design is packed once here). Thread-safe."""
+    """A function (x, y, phi) -> :class:`PoseResult` of that one pose, at the lowest latency
+    (no threads; the design is packed once here): the kernel's row decoded by
+    :func:`decode_pose`, ``auto``'s edge values first refined on that row
+    (:func:`.edge_maxima.refine_edge_values`), as :func:`.methods.local_max_errors` refines
+    them. Thread-safe."""
     params, kinds = pack_design(design)
     interior = _edge_interiors(method, edge_points)
     n_inner = max(0, edge_points - 2)
     code = METHOD_CODES[method]
+    refines = method == "auto"
 
-    def evaluate(x: float, y: float, phi: float) -> PoseErrors:
+    def evaluate(x: float, y: float, phi: float) -> PoseResult:
         poses = np.array([[x, y, phi]], dtype=float)
         fout = np.empty((1, N_FLOAT_OUT))
         iout = np.empty((1, N_INT_OUT), dtype=np.uint8)
         stats = np.zeros(4, dtype=np.int64)
         _kernel(params, kinds, poses, code, interior, n_inner, fout, iout, stats)
-        return decode(design, poses, method, edge_points, fout, iout)
+        ints = iout[0].tolist()
+        if (
+            refines
+            and ints[I_STATUS] == _OK
+            and (ints[I_POSMETHOD] == _EDGES or ints[I_ORIMETHOD] == _EDGES)
+        ):
+            refine_edge_values(
+                design,
+                poses,
+                fout[:, F_Q0 : F_Q0 + 3],
+                iout[:, I_STATUS],
+                edge_points,
+                (fout[:, F_MAXPOS], fout[:, F_POSDQ : F_POSDQ + 3], iout[:, I_POSMETHOD]),
+                (fout[:, F_MAXORI], fout[:, F_ORIDQ : F_ORIDQ + 3], iout[:, I_ORIMETHOD]),
+            )
+            ints = iout[0].tolist()
+        return decode_pose(design, poses[0].tolist(), method, fout[0].tolist(), ints)
 
     return evaluate
+
+
+def decode_pose(
+    design: RobotDesign, pose: list[float], method: str, floats: list[float], ints: list[int]
+) -> PoseResult:
+    """One pose's kernel output row as :class:`PoseResult`: ``pose`` [x, y, phi], ``floats``
+    and ``ints`` its rows of the float and integer columns as lists (``fout[i].tolist()``,
+    ``iout[i].tolist()``). The same values, bit for bit, as ``decode(...).pose_result(i)``."""
+    status = ints[I_STATUS]
+    reason = ints[I_REASON]
+    position_method = ints[I_POSMETHOD]
+    orientation_method = ints[I_ORIMETHOD]
+    nominal_joints = floats[F_Q0 : F_Q0 + 3]
+    return PoseResult(
+        x=pose[0],
+        y=pose[1],
+        phi=pose[2],
+        status=STATUS_BY_CODE[status],
+        status_detail=(
+            detail_text(design, reason, ints[I_REASON_LEG], floats[F_REASON_VALUE], nominal_joints)
+            if reason
+            else ""
+        ),
+        method=method_description(
+            method,
+            status,
+            position_method,
+            orientation_method,
+            ints[I_MEET : I_MEET + 3],
+            floats[F_DIRVAR : F_DIRVAR + 3],
+            ints[I_PARALLEL : I_PARALLEL + 3],
+            design.analysis.direction_threshold,
+        ),
+        position_method=METHOD_USED_BY_CODE[position_method],
+        orientation_method=METHOD_USED_BY_CODE[orientation_method],
+        max_position_error=floats[F_MAXPOS],
+        max_orientation_error=floats[F_MAXORI],
+        nominal_joints=tuple(nominal_joints),
+        position_worst_joint_errors=tuple(floats[F_POSDQ : F_POSDQ + 3]),
+        orientation_worst_joint_errors=tuple(floats[F_ORIDQ : F_ORIDQ + 3]),
+        min_singularity_measure=floats[F_MINT2],
+    )
 
 
 def decode(

@@ -13,6 +13,7 @@ from . import kinematics
 from ._numpy_corners import solve_corners
 from .box import BATCH_SOLVES, box_corners, box_edge_interiors, pose_errors, solve_box
 from .design import RobotDesign
+from .edge_maxima import refine_edge_maxima
 from .results import (
     CORNER_NO_CONVERGENCE_TEXT,
     EDGE_NO_CONVERGENCE_TEXT,
@@ -20,6 +21,7 @@ from .results import (
     LEG_PAIRS,
     MethodUsed,
     PoseErrors,
+    PoseResult,
     Status,
     singular_text,
     unreachable_text,
@@ -52,10 +54,14 @@ def local_max_errors(
 
 
 def pose_evaluator(design: RobotDesign, method: str, edge_points: int):
-    """A function (x, y, phi) -> :class:`PoseErrors` of that one pose."""
+    """A function (x, y, phi) -> :class:`PoseResult` of that one pose: this backend's columns
+    for one pose (its working storage is a :class:`PoseErrors`), ``auto``'s edge values
+    refined (:func:`.edge_maxima.refine_edge_maxima`), read out as a :class:`PoseResult`."""
 
-    def evaluate(x: float, y: float, phi: float) -> PoseErrors:
-        return local_max_errors(design, np.array([[x, y, phi]], dtype=float), method, edge_points)
+    def evaluate(x: float, y: float, phi: float) -> PoseResult:
+        poses = np.array([[x, y, phi]], dtype=float)
+        result = local_max_errors(design, poses, method, edge_points)
+        return PoseResult.from_pose_errors(refine_edge_maxima(design, result), 0)
 
     return evaluate
 

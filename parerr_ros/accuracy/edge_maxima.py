@@ -12,7 +12,8 @@ refined and sampled values is kept, with the joint errors that attain it, and th
 :attr:`.MethodUsed.EDGES_REFINED`.
 
 Both backends' ``auto`` results pass through :func:`refine_edge_maxima` (in
-:func:`.methods.local_max_errors` and :class:`.SinglePoseEvaluator`); the solves are the numpy
+:func:`.methods.local_max_errors` and the numpy backend's single-pose evaluator), or
+:func:`refine_edge_values` on the compiled single-pose path's kernel row; the solves are the numpy
 ones (Newton from the first-order prediction, continuation where it leaves the mode), which
 agree with the kernel's to Newton's tolerance.
 """
@@ -69,32 +70,52 @@ def refine_edge_maxima(design: RobotDesign, result: PoseErrors) -> PoseErrors:
     """Refine, in place, the ``auto`` values that came from the edges; returns ``result``."""
     if result.method != "auto":
         return result
-    for which, values, joints, methods in (
+    refine_edge_values(
+        design,
+        result.poses,
+        result.nominal_joints,
+        result.status,
+        result.edge_points,
         (
-            0,
             result.max_position_error,
             result.position_worst_joint_errors,
             result.position_method,
         ),
         (
-            1,
             result.max_orientation_error,
             result.orientation_worst_joint_errors,
             result.orientation_method,
         ),
-    ):
-        rows = np.flatnonzero((result.status == Status.OK) & (methods == MethodUsed.EDGES))
-        if rows.size:
-            _refine(design, result, rows, which, values, joints, methods)
+    )
     return result
 
 
-def _refine(design, result, rows, which, values, joints, methods) -> None:
-    nominal = result.poses[rows]
-    q0 = result.nominal_joints[rows]
+def refine_edge_values(
+    design: RobotDesign,
+    poses: np.ndarray,
+    nominal_joints: np.ndarray,
+    status: np.ndarray,
+    edge_points: int,
+    position: tuple[np.ndarray, np.ndarray, np.ndarray],
+    orientation: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """:func:`refine_edge_maxima` on result columns of N ``auto`` poses: poses (N, 3), their
+    nominal joints (N, 3) and status (N,); ``position`` and ``orientation``: each error's
+    (values (N,), worst joint errors (N, 3), method used (N,)), refined in place where the
+    pose is OK and the method is EDGES (the compiled single-pose path passes its kernel row)."""
+    for which, (values, joints, methods) in enumerate((position, orientation)):
+        rows = np.flatnonzero((status == Status.OK) & (methods == MethodUsed.EDGES))
+        if rows.size:
+            _refine(
+                design, poses, nominal_joints, edge_points, rows, which, values, joints, methods
+            )
+
+
+def _refine(design, poses, nominal_joints, n, rows, which, values, joints, methods) -> None:
+    nominal = poses[rows]
+    q0 = nominal_joints[rows]
     _, a_matrix, b_diagonal = kinematics.constraint_jacobians(design, nominal, q0)
     jacobian = kinematics.forward_jacobian(a_matrix, b_diagonal)
-    n = result.edge_points
     edges = _edges(n)  # (12, n, 3)
     count = rows.size
     samples = _errors_at(

@@ -31,8 +31,9 @@ backend is imported only when it is chosen, and numba with it (about 0.6 s of im
 registries) only when its JIT kernels are needed: ``corners`` runs the same kernel compiled
 ahead of time when ``make setup`` built it (:mod:`.kernel_build`). Each backend module has
 ``NAME``, ``local_max_errors(design, poses, method, edge_points) -> PoseErrors`` (arguments
-validated) and ``pose_evaluator(design, method, edge_points)``, a function ``(x, y, phi) ->
-PoseErrors`` for one pose.
+validated; ``auto``'s edge maxima are refined here, :func:`local_max_errors`) and
+``pose_evaluator(design, method, edge_points)``, a function ``(x, y, phi) -> PoseResult`` for
+one pose, refined in it (:class:`.SinglePoseEvaluator`).
 """
 
 from __future__ import annotations

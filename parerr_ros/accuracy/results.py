@@ -1,9 +1,10 @@
 """The one result type of the analysis, its enums and its texts.
 
-:class:`PoseErrors` holds the results of N poses as columns; :class:`PoseResult` is one pose
-of it (the node's single-pose path), derived from a :class:`PoseErrors` row by
-:meth:`PoseResult.from_pose_errors`; :meth:`PoseResult.record` is the one mapping from a
-result to a JSON-ready dict. :class:`Status`, :class:`MethodUsed` and :class:`Reason` are
+:class:`PoseErrors` holds the results of N poses as columns; :class:`PoseResult` is the result
+of one pose (the node's single-pose path): the compiled backend builds it straight from the
+kernel's output row, and :meth:`PoseResult.from_pose_errors` reads it from a :class:`PoseErrors`
+row (the numpy backend, batches); :meth:`PoseResult.record` is the one mapping from a result to a
+JSON-ready dict. :class:`Status`, :class:`MethodUsed` and :class:`Reason` are
 defined here once; the compiled kernel derives its integer codes from them.
 """
 
@@ -57,10 +58,10 @@ class Reason(IntEnum):
     EDGE_NO_CONVERGENCE = 9
 
 
-# Members by value (the values are 0, 1, ...), and method names: lookups cheaper than Enum
-# calls, for the single-pose latency.
-_STATUSES = tuple(Status)
-_METHODS_USED = tuple(MethodUsed)
+#: Members by value (the values are 0, 1, ...): lookups cheaper than Enum calls, for the
+#: single-pose latency (``STATUS_BY_CODE[code]`` is ``Status(code)``).
+STATUS_BY_CODE = tuple(Status)
+METHOD_USED_BY_CODE = tuple(MethodUsed)
 _METHOD_NAMES = tuple(member.name.lower() for member in MethodUsed)
 
 INVALID_TEXT = "pose has a NaN or infinite value"
@@ -265,8 +266,8 @@ def _number(value: float) -> float | None:
 class PoseResult:
     """Results for one pose (SI units), as returned by ``SinglePoseEvaluator.evaluate``.
 
-    One row of a :class:`PoseErrors` (:meth:`from_pose_errors`); NaN (not None) marks a
-    missing value here. The field names are the keys of :meth:`record`.
+    The same values as that pose's row of a :class:`PoseErrors` (:meth:`from_pose_errors`);
+    NaN (not None) marks a missing value here. The field names are the keys of :meth:`record`.
     """
 
     x: float
@@ -313,11 +314,11 @@ class PoseResult:
             x=x,
             y=y,
             phi=phi,
-            status=_STATUSES[status],
+            status=STATUS_BY_CODE[status],
             status_detail=result.details.get(index, ""),
             method=result.method_description(index),
-            position_method=_METHODS_USED[position_method],
-            orientation_method=_METHODS_USED[orientation_method],
+            position_method=METHOD_USED_BY_CODE[position_method],
+            orientation_method=METHOD_USED_BY_CODE[orientation_method],
             max_position_error=float(result.max_position_error[index]),
             max_orientation_error=float(result.max_orientation_error[index]),
             nominal_joints=tuple(result.nominal_joints[index].tolist()),

@@ -1,11 +1,16 @@
-"""One pose at a time, at the lowest latency: the node's compute path."""
+"""One pose at a time, at the lowest latency: the node's compute path.
+
+The backend's ``pose_evaluator`` does the work: the compiled one runs the kernel on the pose and
+builds the :class:`.results.PoseResult` straight from the kernel's output row
+(:func:`._compiled_backend.decode_pose`), with no :class:`.results.PoseErrors` in between; the
+numpy one reads it from its one-pose columns. ``auto``'s edge maxima are refined in both.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .design import RobotDesign
-from .edge_maxima import refine_edge_maxima
 from .methods import resolve_method, select_backend
 from .results import PoseResult
 
@@ -55,6 +60,4 @@ class SinglePoseEvaluator:
 
     def evaluate(self, x: float, y: float, phi: float) -> PoseResult:
         """Local maximum errors at the nominal pose (x [m], y [m], phi [rad])."""
-        return PoseResult.from_pose_errors(
-            refine_edge_maxima(self.design, self._evaluate(x, y, phi)), 0
-        )
+        return self._evaluate(x, y, phi)
