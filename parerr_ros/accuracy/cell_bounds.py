@@ -97,8 +97,9 @@ class ItemBounds:
         box_radius: (N, 3) D: for every (p0, dq) of the item the actual pose is the only one in
             p0 + d* + [-D, D] [m, m, rad].
         enclosure_radius: (N, 3) K <= D: it lies in p0 + d* + [-K, K].
-        dq_image: (N, 3) |Y_j| r_j, the size in pose space of each joint-error half width
-            (position part [m]; for choosing what to halve).
+        joint_reach: (N, 3) the trial radius D that the joint sub-box alone asks for,
+            INFLATION (|Y| r + |Y n|) [m, m, rad]: against the cell's half widths, it says
+            whether a failed test is the cell's width or the joint box's.
     """
 
     reason: np.ndarray
@@ -107,7 +108,7 @@ class ItemBounds:
     centre_error: np.ndarray
     box_radius: np.ndarray
     enclosure_radius: np.ndarray
-    dq_image: np.ndarray
+    joint_reach: np.ndarray
 
 
 def item_bounds(
@@ -231,7 +232,7 @@ def item_bounds(
     position, orientation = _affine_maxima(
         centre_error - residual_image, inverse, slope, half, dq_half, remainder
     )
-    dq_image = np.hypot(inverse[:, 0, :], inverse[:, 1, :]) * dq_half
+    joint_reach = INFLATION * (linear_abs + np.abs(residual_image) + residual_spread)
 
     reason = np.zeros(count, dtype=np.int8)
     reason[~proven] = CellReason.NOT_PROVEN
@@ -250,7 +251,7 @@ def item_bounds(
         centre_error=centre_error,
         box_radius=box_radius,
         enclosure_radius=enclosure_radius,
-        dq_image=dq_image,
+        joint_reach=joint_reach,
     )
 
 

@@ -51,6 +51,26 @@ def split_leaves(cell, lo, hi):
     return np.tile(cell, 8), np.concatenate(parts_lo), np.concatenate(parts_hi)
 
 
+def uniform_leaves(levels: np.ndarray):
+    """Each cell's joint box (the unit box [-1, 1]^3) as a uniform octree of level
+    ``levels[i]`` (8^level leaves): (cell index, lo, hi (M, 3), level (M,))."""
+    cell, lo, hi, level = [], [], [], []
+    for value in np.unique(levels):
+        rows = np.flatnonzero(levels == value)
+        count = 2**value
+        edges = np.linspace(-1.0, 1.0, count + 1)
+        index = np.stack(np.meshgrid(*[np.arange(count)] * 3, indexing="ij"), axis=-1).reshape(
+            -1, 3
+        )
+        cell.append(np.repeat(rows, len(index)))
+        lo.append(np.tile(edges[index], (rows.size, 1)))
+        hi.append(np.tile(edges[index + 1], (rows.size, 1)))
+        level.append(np.full(rows.size * len(index), value))
+    if not cell:
+        return np.empty(0, int), np.empty((0, 3)), np.empty((0, 3)), np.empty(0, int)
+    return np.concatenate(cell), np.concatenate(lo), np.concatenate(hi), np.concatenate(level)
+
+
 def select_leaves(results, mask) -> dict:
     """The per-leaf arrays the certification keeps, of the leaves where ``mask`` holds."""
     merged = merge_columns(
@@ -78,6 +98,7 @@ def unproven_leaves(count: int):
         centre_error=nan3,
         box_radius=nan3,
         enclosure_radius=nan3,
+        joint_reach=nan3,
     )
 
 
@@ -122,15 +143,6 @@ def half_sizes(cells: np.ndarray, lever: float) -> np.ndarray:
 
 def cell_sizes(cells: np.ndarray, lever: float) -> np.ndarray:
     return 2.0 * half_sizes(cells, lever).max(axis=1)
-
-
-def joint_sizes(design, cells: np.ndarray, eps: np.ndarray) -> np.ndarray:
-    """(N,) the largest pose-space image of a joint's full error at the cells' centres."""
-    centre = cell_centres(cells)
-    _, _, inverse = point_jacobian(design, centre)
-    lever = max(design.platform_lever, 1e-3)
-    size = np.sqrt(inverse[:, 0, :] ** 2 + inverse[:, 1, :] ** 2 + (lever * inverse[:, 2, :]) ** 2)
-    return np.nan_to_num((size * eps).max(axis=1), nan=np.inf)
 
 
 def joint_images(design, items, index, joint_half) -> np.ndarray:

@@ -10,7 +10,8 @@ of joint errors; each item's upper bound comes from :func:`.accuracy.cell_bounds
 errors.
 
 1. Certification. Each cell's joint-error box is split as an octree where Krawczyk's test
-   fails (down to 1/16 per axis, and only where the errors are large against the cell). A
+   fails (down to 1/16 per axis, and only where the test's box is the joint box's image more
+   than the cell's width; otherwise the cell is halved). A
    cell is certified when every leaf passes the test and the solutions of face-adjacent
    leaves are proven to be the same branch (the enclosure of one lies in the other's
    uniqueness box), the branch through the nominal pose at dq = 0: then the actual pose of
@@ -39,17 +40,24 @@ from .cell_sets import (
     ITEM_SHAPES,
     cell_centres,
     cell_sizes,
-    joint_sizes,
+    half_sizes,
     merge_columns,
     same_branch,
     select_leaves,
     split_cells,
     split_leaves,
+    uniform_leaves,
     unproven_leaves,
 )
 from .certified_bound import Attained, CertifiedBound
 from .refinement import refine
-from .regions import cells_meet_region, clipped_area, project_into_region, region_polygon
+from .regions import (
+    cells_meet_region,
+    clipped_area,
+    clipped_areas,
+    project_into_region,
+    region_polygon,
+)
 
 #: Octree levels of a cell's joint box in the certification (4: down to 1/16 per axis).
 MAX_JOINT_LEVEL = 4
@@ -59,9 +67,11 @@ START_CELLS = 16
 MAX_CELL_DEPTH = 9
 #: Items evaluated in one vectorized batch.
 BATCH = 40_000
-#: A failing cell is tried with a finer joint box only when it is at most this many times
-#: the size of the joint box's image in pose space.
-CELL_TO_JOINT = 4.0
+#: Starting joint leaves per run of cells in the certification (memory).
+CHUNK_LEAVES = 400_000
+#: Poses per batch of cell centres (the largest corner values of each error) that get the
+#: exact method for L.
+EXACT_CANDIDATES = 256
 
 
 # ---------------------------------------------------------------------------- the driver
@@ -139,14 +149,29 @@ class _Search:
         return cells[cells_meet_region(self.region, cells)]
 
     def raise_lower_bounds(self, points: np.ndarray) -> None:
-        """Raise L by the exact local maxima at these nominal poses (N, 3), moved into the
-        region."""
+        """Raise L by local maxima at these nominal poses (N, 3), moved into the region: the
+        corners' values at all, the exact method's at the top :data:`EXACT_CANDIDATES`."""
         if not len(points):
             return
         points = points.copy()
         points[:, :2] = project_into_region(self.region, points[:, :2])
         points[:, 2] = np.clip(points[:, 2], self.phi_lo, self.phi_hi)
-        result = local_max_errors(self.design, points, method="auto")
+        # corners everywhere (a value attained at a corner is a lower bound); the exact method
+        # (auto: edges where the paper's conditions ask) where the corners come near the top
+        corners = local_max_errors(self.design, points, method="corners")
+        self._raise_from(corners, points)
+        ok = corners.status == Status.OK
+        chosen = set()
+        for values in (corners.max_position_error, corners.max_orientation_error):
+            ranked = np.argsort(-np.where(ok, values, -np.inf))[:EXACT_CANDIDATES]
+            chosen.update(ranked[ok[ranked]].tolist())
+        if chosen:
+            rows = np.array(sorted(chosen))
+            self._raise_from(
+                local_max_errors(self.design, points[rows], method="auto"), points[rows]
+            )
+
+    def _raise_from(self, result, points: np.ndarray) -> None:
         ok = result.status == Status.OK
         for values, joints, attained in (
             (result.max_position_error, result.position_worst_joint_errors, self.position_lower),
@@ -171,18 +196,23 @@ class _Search:
         flagged: list = []
         parts: dict[str, list] = {name: [] for name in ITEM_SHAPES}
         pending = cells
+        levels = np.zeros(len(cells), dtype=int)  # each cell's starting joint octree level
         depth = 0
         while len(pending):
             # L from every cell centre in the region: a lower bound of the region's worst case
             # wherever it is; U covers the certified cells (the flagged ones are reported)
             self.raise_lower_bounds(cell_centres(pending))
-            status = self._certify_level(pending, parts)
+            status, halted = self._certify_in_chunks(pending, levels, parts)
             failing = status > 0
             small = cell_sizes(pending, self.lever) <= 2.0 * self.min_side * 1.000001
             final = failing & (small | self.out_of_budget())
             flagged.extend(zip(pending[final], status[final].tolist(), strict=True))
             children = split_cells(pending[failing & ~final], self.lever)
-            pending = children[cells_meet_region(self.region, children)]
+            # a half starts one joint level coarser than where its cell gave up: the levels
+            # below failed on the whole cell, and half a cell asks for about as fine a box
+            levels = np.tile(np.maximum(halted[failing & ~final] - 1, 0), 2)
+            meets = cells_meet_region(self.region, children)
+            pending, levels = children[meets], levels[meets]
             depth += 1
             self.report(
                 0.4 * min(depth / MAX_CELL_DEPTH, 1.0),
@@ -195,23 +225,39 @@ class _Search:
         }
         return items, flagged
 
-    def _certify_level(self, pending: np.ndarray, parts: dict) -> np.ndarray:
-        """Try each cell with its joint box as an octree; the certified cells' items go into
-        ``parts``. Returns each cell's status (0 certified, else a :class:`CellReason`)."""
+    def _certify_in_chunks(self, pending: np.ndarray, levels: np.ndarray, parts: dict):
+        """:meth:`_certify_level` over runs of cells of at most :data:`CHUNK_LEAVES` starting
+        leaves (a fine octree over many cells would not fit in memory at once)."""
+        status = np.empty(len(pending), dtype=int)
+        halted = np.empty(len(pending), dtype=int)
+        ends = np.cumsum(8 ** levels.astype(np.int64))
+        first = 0
+        while first < len(pending):
+            last = max(
+                int(np.searchsorted(ends, ends[first] - 8 ** levels[first] + CHUNK_LEAVES)),
+                first + 1,
+            )
+            part = slice(first, last)
+            status[part], halted[part] = self._certify_level(pending[part], levels[part], parts)
+            first = last
+        return status, halted
+
+    def _certify_level(self, pending: np.ndarray, levels: np.ndarray, parts: dict):
+        """Try each cell with its joint box as an octree from level ``levels`` (N,) on; the
+        certified cells' items go into ``parts``. Returns each cell's status (0 certified, else
+        a :class:`CellReason`) and the octree level at which it stopped (N,)."""
         design, eps = self.design, self.eps
         status = np.full(len(pending), -1)
         last_reason = np.full(len(pending), int(CellReason.NOT_PROVEN))
-        # a finer joint box helps where the errors are large against the cell (the map is
-        # nonlinear over the joint box); elsewhere a failing cell is halved at once
-        escalate = cell_sizes(pending, self.lever) <= CELL_TO_JOINT * joint_sizes(
-            design, pending, eps
-        )
+        # a failing leaf asks for a finer joint box where its test's box is the joint box's
+        # image more than the cell's width; otherwise its cell is halved at once
+        cell_half = half_sizes(pending, self.lever).max(axis=1)
+        weights = np.array([1.0, 1.0, self.lever])
         # joint leaves of every cell, in units of eps: each failing leaf is split in 8
-        leaf_cell = np.arange(len(pending))
-        leaf_lo = np.full((len(pending), 3), -1.0)
-        leaf_hi = np.full((len(pending), 3), 1.0)
+        leaf_cell, leaf_lo, leaf_hi, leaf_level = uniform_leaves(levels)
+        halted = np.minimum(levels, MAX_JOINT_LEVEL)
         proven_leaves: list[tuple] = []
-        for level in range(MAX_JOINT_LEVEL + 1):
+        for _ in range(MAX_JOINT_LEVEL + 1):
             if not leaf_cell.size or self.out_of_budget():
                 break
             reason = np.empty(leaf_cell.size, dtype=np.int8)
@@ -231,6 +277,8 @@ class _Search:
                 results.append(unproven_leaves(leaf_cell.size - solved))
             self.evaluated += leaf_cell.size
             good = reason == 0
+            joint_reach = np.concatenate([b.joint_reach for b in results])
+            cell_bound = cell_half[leaf_cell] > (joint_reach * weights).max(axis=1)
             proven_leaves.append(
                 (leaf_cell[good], leaf_lo[good], leaf_hi[good], select_leaves(results, good))
             )
@@ -239,18 +287,22 @@ class _Search:
             np.maximum.at(worst, leaf_cell[~good], reason[~good])
             hard = np.isin(worst, _HARD_REASONS)
             give_up = np.zeros(len(pending), dtype=bool)
-            give_up[bad_cells] = hard[bad_cells] | ~escalate[bad_cells] | (level == MAX_JOINT_LEVEL)
+            halve = np.zeros(len(pending), dtype=bool)
+            halve[leaf_cell[~good & (cell_bound | (leaf_level >= MAX_JOINT_LEVEL))]] = True
+            np.maximum.at(halted, leaf_cell[~good], leaf_level[~good])
+            give_up[bad_cells] = hard[bad_cells] | halve[bad_cells]
             last_reason[bad_cells] = worst[bad_cells]
             status[give_up] = np.where(hard[give_up], worst[give_up], last_reason[give_up])
             split = ~good & ~give_up[leaf_cell]
             leaf_cell, leaf_lo, leaf_hi = split_leaves(
                 leaf_cell[split], leaf_lo[split], leaf_hi[split]
             )
+            leaf_level = np.tile(leaf_level[split] + 1, 8)
         status[np.isin(np.arange(len(pending)), leaf_cell) & (status < 0)] = CellReason.NOT_PROVEN
         done = np.flatnonzero(status < 0)  # every leaf proven: the branch check decides
         if done.size and proven_leaves:
             self._check_branches(pending, done, proven_leaves, status, parts)
-        return np.where(status < 0, last_reason, status)
+        return np.where(status < 0, last_reason, status), halted
 
     def _check_branches(self, pending, done, proven_leaves, status, parts) -> None:
         """The branch check over each done cell's leaves; certified cells' items into
@@ -297,18 +349,19 @@ class _Search:
         region_area = clipped_area(polygon, np.array([lower[0], upper[0], lower[1], upper[1]]))
         phi_width = self.phi_hi - self.phi_lo
         total = region_area * (phi_width if phi_width > 0 else 1.0)
+        flagged_cells = np.array([cell for cell, _ in flagged]).reshape(-1, 6)
+        codes = np.array([code for _, code in flagged], dtype=int)
+        measures = clipped_areas(polygon, flagged_cells) * (
+            (flagged_cells[:, 5] - flagged_cells[:, 4]) if phi_width > 0 else 1.0
+        )
+        flagged_measure = float(measures.sum())
         flagged_reasons: dict[str, dict] = {}
-        flagged_measure = 0.0
-        for cell, code in flagged:
-            measure = clipped_area(polygon, cell[:4]) * (
-                (cell[5] - cell[4]) if phi_width > 0 else 1.0
-            )
-            flagged_measure += measure
-            entry = flagged_reasons.setdefault(
-                CellReason(code).label, {"cells": 0, "area_fraction": 0.0}
-            )
-            entry["cells"] += 1
-            entry["area_fraction"] += measure / total
+        for code in np.unique(codes):
+            chosen = codes == code
+            flagged_reasons[CellReason(int(code)).label] = {
+                "cells": int(chosen.sum()),
+                "area_fraction": float(measures[chosen].sum()) / total,
+            }
         bounded = len(items["pos"]) > 0
         return CertifiedBound(
             position_lower=self.position_lower,
@@ -328,7 +381,7 @@ class _Search:
                 "cells": items["cells"],
                 "position_upper": items["pos"],
                 "orientation_upper": items["ori"],
-                "flagged": np.array([cell for cell, _ in flagged]).reshape(-1, 6),
+                "flagged": flagged_cells,
             },
         )
 

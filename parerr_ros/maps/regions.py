@@ -27,37 +27,63 @@ def region_polygon(region: Workspace) -> np.ndarray:
 
 def clipped_area(polygon: np.ndarray, box: np.ndarray) -> float:
     """Area of ``polygon`` inside the rectangle box = (x_lo, x_hi, y_lo, y_hi)
-    (Sutherland-Hodgman against the rectangle's four half-planes)."""
-    points = [tuple(p) for p in polygon]
+    (Sutherland-Hodgman against the rectangle's four half-planes, over all vertices at once)."""
+    points = np.asarray(polygon, dtype=float)
     for axis, bound, keep_above in (
         (0, box[0], True),
         (0, box[1], False),
         (1, box[2], True),
         (1, box[3], False),
     ):
-        if not points:
+        if not len(points):
             return 0.0
-        clipped = []
-        for index, current in enumerate(points):
-            previous = points[index - 1]
-            inside_now = (current[axis] >= bound) if keep_above else (current[axis] <= bound)
-            inside_before = (previous[axis] >= bound) if keep_above else (previous[axis] <= bound)
-            if inside_now != inside_before:
-                t = (bound - previous[axis]) / (current[axis] - previous[axis])
-                clipped.append(
-                    (
-                        previous[0] + t * (current[0] - previous[0]),
-                        previous[1] + t * (current[1] - previous[1]),
-                    )
-                )
-            if inside_now:
-                clipped.append(current)
-        points = clipped
+        previous = np.roll(points, 1, axis=0)
+        inside = points[:, axis] >= bound if keep_above else points[:, axis] <= bound
+        inside_before = np.roll(inside, 1)
+        crossing = inside != inside_before
+        with np.errstate(divide="ignore", invalid="ignore"):  # only crossings are kept
+            t = (bound - previous[:, axis]) / (points[:, axis] - previous[:, axis])
+            cut = previous + t[:, None] * (points - previous)
+        # each vertex gives its edge's crossing (if any), then itself (if inside), in order
+        slots = np.stack([cut, points], axis=1).reshape(-1, 2)
+        keep = np.stack([crossing, inside], axis=1).reshape(-1)
+        points = slots[keep]
     if len(points) < 3:
         return 0.0
-    xs = np.array([p[0] for p in points])
-    ys = np.array([p[1] for p in points])
+    xs, ys = points[:, 0], points[:, 1]
     return 0.5 * abs(float(np.dot(xs, np.roll(ys, -1)) - np.dot(np.roll(xs, -1), ys)))
+
+
+def clipped_areas(polygon: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """(N,) areas of ``polygon`` inside each rectangle of ``boxes`` (N, 4 or more: x_lo, x_hi,
+    y_lo, y_hi first). A rectangle that meets no edge's bounding box lies wholly inside or
+    wholly outside: its area or 0, by its centre; the others are clipped (:func:`clipped_area`)."""
+    boxes = np.asarray(boxes, dtype=float).reshape(-1, boxes.shape[-1] if len(boxes) else 4)
+    areas = np.zeros(len(boxes))
+    if not len(boxes):
+        return areas
+    start, end = polygon, np.roll(polygon, -1, axis=0)
+    edge_lo, edge_hi = np.minimum(start, end), np.maximum(start, end)
+    crossing = np.zeros(len(boxes), dtype=bool)
+    for first in range(0, len(boxes), 4096):  # (4096, K) comparisons at a time
+        part = boxes[first : first + 4096]
+        crossing[first : first + 4096] = (
+            (part[:, None, 0] <= edge_hi[None, :, 0])
+            & (part[:, None, 1] >= edge_lo[None, :, 0])
+            & (part[:, None, 2] <= edge_hi[None, :, 1])
+            & (part[:, None, 3] >= edge_lo[None, :, 1])
+        ).any(axis=1)
+    plain = np.flatnonzero(~crossing)
+    centres = np.stack(
+        [0.5 * (boxes[plain, 0] + boxes[plain, 1]), 0.5 * (boxes[plain, 2] + boxes[plain, 3])],
+        axis=1,
+    )
+    whole = (boxes[plain, 1] - boxes[plain, 0]) * (boxes[plain, 3] - boxes[plain, 2])
+    inside = _inside_polygon(polygon, centres[:, 0], centres[:, 1])  # never on the boundary
+    areas[plain] = np.where(inside, whole, 0.0)
+    for row in np.flatnonzero(crossing):
+        areas[row] = clipped_area(polygon, boxes[row, :4])
+    return areas
 
 
 def cells_meet_region(region: Workspace, cells: np.ndarray) -> np.ndarray:
