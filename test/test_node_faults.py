@@ -120,6 +120,15 @@ def test_twenty_concurrent_map_calls_are_all_answered(tmp_path, client):
     assert code == 0, stderr
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process [s], from /proc (0 once it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def worker_pids(pid: int) -> list[int]:
     """Child processes of ``pid`` (the node's worker), from /proc."""
     children = []
@@ -140,7 +149,13 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
             ComputeErrorMap.Request(phi=0.0, resolution=0.0005, method="edges")
         )
         wait_until(lambda: worker_pids(process.pid), what="the worker process")
-        time.sleep(0.5)  # let the map reach the worker; the kill below is what matters
+        # kill only once a worker computes the map (its CPU time grows), on any machine's load
+        idle = {pid: cpu_seconds(pid) for pid in worker_pids(process.pid)}
+        wait_until(
+            lambda: any(cpu_seconds(pid) > spent + 0.3 for pid, spent in idle.items()),
+            60,
+            "a worker computing the map",
+        )
         for pid in worker_pids(process.pid):
             os.kill(pid, signal.SIGKILL)
         wait_until(slow.done, 120, "the killed map's reply")
