@@ -198,9 +198,9 @@ def cmd_log_info(args, parser) -> int:
 
 def print_log_info(path: Path, info: dict | None = None) -> None:
     """Human-readable summary of a log: topics, types, counts, time span, recorded design."""
-    if info is None:
-        from ..logs import read_log_info
+    from ..logs import DESIGN_METADATA_NAME, read_log_info
 
+    if info is None:
         info = read_log_info(path)
     start = info["start_ns"]
     span = (
@@ -212,7 +212,7 @@ def print_log_info(path: Path, info: dict | None = None) -> None:
     print(f"{path}: {info['message_count']} messages, {span}, profile {info['profile']}")
     for topic in info["topics"]:
         print(f"  {topic['topic']:44s} {topic['type']:46s} {topic['count']:8d}")
-    recorded = info.get("metadata", {}).get("parerr")
+    recorded = info.get("metadata", {}).get(DESIGN_METADATA_NAME)
     if recorded:
         print(
             f"  recorded with design {recorded.get('design_name') or recorded.get('robot')} "

@@ -81,10 +81,10 @@ def verify_log(args, info: dict, topic: str) -> int:
     logged answer; 0 when all agree and everything was checked, 1 otherwise, 2 without a
     design. ``info``: the log's :func:`~parerr_ros.logs.read_log_info`."""
     from ..accuracy import SinglePoseEvaluator, load_design
-    from ..logs import LogScan, iter_messages
+    from ..logs import DESIGN_METADATA_NAME, LogScan, iter_messages
     from ..ros.conversions import pose_error_from_message
 
-    recorded = info.get("metadata", {}).get("parerr", {})
+    recorded = info.get("metadata", {}).get(DESIGN_METADATA_NAME, {})
     if args.robot:
         design, source = load_design(args.robot), args.robot
     elif recorded.get("design_yaml"):

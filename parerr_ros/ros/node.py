@@ -44,7 +44,7 @@ from .diagnostics import DiagnosticsState
 from .joint_stream import JointStream
 from .log_session import LogSession
 from .map_action import ErrorMapAction
-from .parameters import declare_parameters, read_settings
+from .parameters import NODE_NAME, declare_parameters, read_settings
 from .path_check import PathCheckServer
 from .pose_stream import PoseStream
 from .services import MapAndBatchServices
@@ -63,7 +63,7 @@ class AccuracyNode(Node):
     """
 
     def __init__(self, **kwargs) -> None:
-        super().__init__("parerr", **kwargs)
+        super().__init__(NODE_NAME, **kwargs)
         try:
             self._set_up()
         except BaseException:  # bad config, or Ctrl-C during start-up: close what is open
