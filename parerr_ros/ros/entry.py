@@ -95,8 +95,11 @@ def run(args: list[str] | None = None) -> int:
         if isinstance(node, int):
             status, node = node, None
             return status
-        executor = create_executor()
-        executor.add_node(node)
+        with critical.section():
+            # an executor interrupted in its __init__ prints a traceback when collected
+            # (rclpy's __del__ reads an attribute __init__ had not set yet)
+            executor = create_executor()
+            executor.add_node(node)
         if interrupts.pending:  # a KeyboardInterrupt swallowed on the way: not lost
             raise KeyboardInterrupt
         spinning = True
