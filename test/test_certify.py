@@ -220,7 +220,7 @@ def test_hessian_enclosures_contain_mpmath_values(which):
     digits, of mpmath's gradient (step 1e-20: truncation 1e-40, rounding 1e-30)."""
     design, rng, centres, half, boxes = _random_boxes(which, seed=5, count=30)
     count = len(centres)
-    lo, hi = hessian_enclosure(design, *boxes)
+    lo, hi, _, _, _ = hessian_enclosure(design, *boxes)
     step = mpmath.mpf("1e-20")
     checked = 0
     for n in range(count):

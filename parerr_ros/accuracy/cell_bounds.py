@@ -269,7 +269,7 @@ def _slope_image(design, inverse, x, y, phi, centre_error, b_lo, b_hi):
         )
         for k, v in enumerate((x, y, phi))
     ]
-    h_lo, h_hi = hessian_enclosure(design, *hull)
+    h_lo, h_hi, _, _, _ = hessian_enclosure(design, *hull)
     h_mid = 0.5 * (h_lo + h_hi)
     h_rad = _up(np.maximum(h_hi - h_mid, h_mid - h_lo))
     error_abs = np.abs(centre_error)
@@ -308,7 +308,7 @@ def _contraction_over(design, inverse, grown, centre_point, at_centre):
     the smaller of the plain enclosure and the mean-value one about ``centre_point`` (N, 3),
     a point of each box: G(p) in G(c) + sum_k H_k(E) (p - c)_k, with |I - Y G(c)| bounded by
     ``at_centre``. Also (N,) degenerate."""
-    e_lo, e_hi, _, _, degenerate = gradient_enclosure(design, *grown, joints=False)
+    h_lo, h_hi, e_lo, e_hi, degenerate = hessian_enclosure(design, *grown)
     plain = _contraction_magnitude(inverse, e_lo, e_hi)
     reach = np.stack(
         [
@@ -317,7 +317,6 @@ def _contraction_over(design, inverse, grown, centre_point, at_centre):
         ],
         axis=1,
     )
-    h_lo, h_hi = hessian_enclosure(design, *grown)
     h_mid = 0.5 * (h_lo + h_hi)
     h_rad = _up(np.maximum(h_hi - h_mid, h_mid - h_lo))
     inverse_abs = np.abs(inverse)

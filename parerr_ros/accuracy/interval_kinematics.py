@@ -124,11 +124,17 @@ def hessian_enclosure(design: RobotDesign, x: Interval, y: Interval, phi: Interv
     """Second derivatives of the inverse kinematics over the boxes ``x x y x phi`` (arrays
     (N,)): (lo, hi) (N, 3, 3, 3), entry [n, i, j, k] enclosing d^2 q_i / dp_j dp_k (p = x, y,
     phi), the derivative along p_k of the gradient row :func:`gradient_enclosure` encloses.
-    NaN entries where an enclosure cannot be made (a division by an interval holding 0)."""
+    NaN entries where an enclosure cannot be made (a division by an interval holding 0). Also
+    the jets' values, which are :func:`gradient_enclosure`'s dq/dp (lo, hi (N, 3, 3)) and its
+    degenerate flags (N,), from the same operations: one pass gives both."""
     x, y, phi = (Jet.variable(v, k) for k, v in enumerate((x, y, phi)))
     cos_phi, sin_phi = phi.cos(), phi.sin()
     legs = [leg_enclosure(leg, x, y, cos_phi, sin_phi, joints=False) for leg in design.legs]
     bounds = []
+    for side in ("lo", "hi"):
+        bounds.append(
+            np.stack([np.stack([getattr(g, side) for g in leg.gradient], -1) for leg in legs], -2)
+        )
     for side in ("lo", "hi"):
         bounds.append(
             np.stack(
@@ -145,7 +151,8 @@ def hessian_enclosure(design: RobotDesign, x: Interval, y: Interval, phi: Interv
                 axis=-3,
             )
         )
-    return bounds[0], bounds[1]
+    degenerate = np.any([leg.degenerate for leg in legs], axis=0)
+    return bounds[2], bounds[3], bounds[0], bounds[1], degenerate
 
 
 def revolute_joints(design: RobotDesign) -> np.ndarray:
