@@ -18,6 +18,7 @@ import support
 from parerr_ros.accuracy import (
     MethodUsed,
     SinglePoseEvaluator,
+    box,
     compiled_available,
     load_design,
     local_max_errors,
@@ -100,3 +101,28 @@ def test_both_backends_and_the_single_pose_path_refine_alike(which):
         values.append(getattr(single.evaluate(*pose), f"max_{which}_error"))
         assert getattr(single.evaluate(*pose), f"{which}_method") == MethodUsed.EDGES_REFINED
     assert max(values) == pytest.approx(min(values), rel=1e-12)
+
+
+@pytest.mark.slow
+def test_the_edge_maximum_where_the_first_order_start_leaves_the_mode(monkeypatch):
+    """A design of the shipped study near a singularity (its worst node, at the workspace's top
+    vertex): Newton from the first-order start X0 + J dq leaves the nominal mode at points of
+    the winning edge, so those need the continuation from X0. The golden section steps from
+    the points it has solved instead; its value is still the edge's maximum."""
+    design = load_design(DATA / "study_near_singular.yaml")
+    pose = np.array([0.01, 0.27, 0.0])
+    retried = []
+    keep = box.keep_nominal_mode
+
+    def counting(*args):
+        solved, converged, again = keep(*args)
+        retried.append(int(np.sum(again)))
+        return solved, converged, again
+
+    monkeypatch.setattr(box, "keep_nominal_mode", counting)
+    result = local_max_errors(design, pose[None], "auto", 21, backend="numpy")
+    assert sum(retried) > 0  # the case asked for: the first-order start fails here
+    assert result.position_method[0] == MethodUsed.EDGES_REFINED
+    worst = result.position_worst_joint_errors[0]
+    reference = _edge_scan(design, pose, worst, "position")
+    assert result.max_position_error[0] == pytest.approx(reference, rel=1e-9)

@@ -15,7 +15,10 @@ Both backends' ``auto`` results pass through :func:`refine_edge_maxima` (in
 :func:`.methods.local_max_errors` and the numpy backend's single-pose evaluator), or
 :func:`refine_edge_values` on the compiled single-pose path's kernel row; the solves are the numpy
 ones (Newton from the first-order prediction, continuation where it leaves the mode), which
-agree with the kernel's to Newton's tolerance.
+agree with the kernel's to Newton's tolerance. Each golden step starts from the solution of
+the bracket point it keeps (one continuation sub-step, with its mode test): near a singularity
+a fresh start from the nominal pose would run a whole continuation at every step (seconds per
+design in the shipped study).
 """
 
 from __future__ import annotations
@@ -51,16 +54,50 @@ def _edges(points_per_edge: int) -> np.ndarray:
     return np.stack(edges)
 
 
-def _errors_at(design, nominal, q0, jacobian, units, which: int) -> np.ndarray:
-    """Error ``which`` (0 position, 1 orientation) at one box point per row: nominal (M, 3),
-    q0 (M, 3), jacobian (M, 3, 3), units (M, 3) in units of eps -> (M,), -inf where the
-    direct kinematics did not converge."""
+def _solve_at(design, nominal, q0, jacobian, units) -> tuple[np.ndarray, np.ndarray]:
+    """Direct kinematics at one box point per row, in the nominal assembly mode: nominal (M, 3),
+    q0 (M, 3), jacobian (M, 3, 3), units (M, 3) in units of eps -> solved (M, 3), converged
+    (M,). Newton from the first-order prediction, continuation where it leaves the mode."""
     dq = units * design.eps
     predicted = nominal + np.einsum("nij,nj->ni", jacobian, dq)
     solved, converged = kinematics.direct_kinematics_newton(design, q0 + dq, predicted)
     solved, converged, _ = box.keep_nominal_mode(
         design, nominal, q0, dq, predicted, solved, converged
     )
+    return solved, converged
+
+
+def _step_from(design, nominal, q0, jacobian, anchor_units, anchor_pose, mode, units):
+    """:func:`_solve_at` warm-started from a nearby solved box point (``anchor_units``,
+    ``anchor_pose``, both (M, 3), in the nominal mode): one continuation sub-step from it (the
+    test of :func:`.kinematics.direct_kinematics_continuation`: Newton converges within half
+    the first-order step of its prediction and det A keeps the nominal ``mode``'s sign); the
+    rows that fail it are solved by :func:`_solve_at`."""
+    q_anchor = q0 + anchor_units * design.eps
+    q = q0 + units * design.eps
+    _, a_matrix, b_diagonal = kinematics.constraint_jacobians(design, anchor_pose, q_anchor)
+    predicted = anchor_pose - kinematics.solve3(a_matrix, b_diagonal * (q - q_anchor))
+    solved, converged = kinematics.direct_kinematics_newton(design, q, predicted)
+    _, a_new, _ = kinematics.constraint_jacobians(design, solved, q)
+    with np.errstate(invalid="ignore"):
+        first_order = kinematics.pose_distance(design, predicted, anchor_pose)
+        deviation = kinematics.pose_distance(design, solved, predicted)
+        good = (
+            converged
+            & (deviation <= 0.5 * first_order + 1e-12)
+            & (np.sign(kinematics.det3(a_new)) == mode)
+        )
+    bad = np.flatnonzero(~good)
+    if bad.size:
+        solved[bad], converged[bad] = _solve_at(
+            design, nominal[bad], q0[bad], jacobian[bad], units[bad]
+        )
+    return solved, converged
+
+
+def _error_values(solved, converged, nominal, which: int) -> np.ndarray:
+    """Error ``which`` (0 position, 1 orientation) of solutions (M, 3) from nominal (M, 3):
+    (M,), -inf where the direct kinematics did not converge."""
     position, orientation = box.pose_errors(solved[:, None, :], nominal)
     values = (position if which == 0 else orientation)[:, 0]
     return np.where(converged, values, -np.inf)
@@ -118,12 +155,16 @@ def _refine(design, poses, nominal_joints, n, rows, which, values, joints, metho
     jacobian = kinematics.forward_jacobian(a_matrix, b_diagonal)
     edges = _edges(n)  # (12, n, 3)
     count = rows.size
-    samples = _errors_at(
-        design,
-        np.repeat(nominal, 12 * n, axis=0),
-        np.repeat(q0, 12 * n, axis=0),
-        np.repeat(jacobian, 12 * n, axis=0),
-        np.tile(edges.reshape(-1, 3), (count, 1)),
+    repeated = np.repeat(nominal, 12 * n, axis=0)
+    samples = _error_values(
+        *_solve_at(
+            design,
+            repeated,
+            np.repeat(q0, 12 * n, axis=0),
+            np.repeat(jacobian, 12 * n, axis=0),
+            np.tile(edges.reshape(-1, 3), (count, 1)),
+        ),
+        repeated,
         which,
     ).reshape(count, 12, n)
     best = samples.reshape(count, -1).max(axis=1)
@@ -139,29 +180,72 @@ def _refine(design, poses, nominal_joints, n, rows, which, values, joints, metho
     axis = edge_index // 4
     base = edges[edge_index, 0].copy()  # the fixed coordinates of each candidate's edge
 
-    def evaluate(position_on_edge: np.ndarray) -> np.ndarray:
+    at_nominal = nominal[pose_index]
+    at_q0 = q0[pose_index]
+    at_jacobian = jacobian[pose_index]
+    _, nominal_a, _ = kinematics.constraint_jacobians(design, at_nominal, at_q0)
+    mode = np.sign(kinematics.det3(nominal_a))
+    rows_of = np.arange(pose_index.size)
+
+    def units_at(position_on_edge: np.ndarray) -> np.ndarray:
         units = base.copy()
-        units[np.arange(units.shape[0]), axis] = position_on_edge
-        return _errors_at(
-            design, nominal[pose_index], q0[pose_index], jacobian[pose_index], units, which
-        )
+        units[rows_of, axis] = position_on_edge
+        return units
+
+    def evaluate(position_on_edge, anchor=None):
+        """Errors at the given edge positions, and the solutions (for the next anchor). Each
+        golden step moves a little from a point already solved (the one kept): a warm
+        continuation sub-step from it, instead of a fresh solve from the nominal pose that
+        near a singularity falls back to a whole continuation every step."""
+        units = units_at(position_on_edge)
+        if anchor is None:
+            solved, converged = _solve_at(design, at_nominal, at_q0, at_jacobian, units)
+        else:
+            anchor_position, anchor_pose, anchor_ok = anchor
+            solved = np.empty_like(units)
+            converged = np.zeros(len(units), dtype=bool)
+            warm = np.flatnonzero(anchor_ok)
+            cold = np.flatnonzero(~anchor_ok)
+            if warm.size:
+                solved[warm], converged[warm] = _step_from(
+                    design,
+                    at_nominal[warm],
+                    at_q0[warm],
+                    at_jacobian[warm],
+                    units_at(anchor_position)[warm],
+                    anchor_pose[warm],
+                    mode[warm],
+                    units[warm],
+                )
+            if cold.size:
+                solved[cold], converged[cold] = _solve_at(
+                    design, at_nominal[cold], at_q0[cold], at_jacobian[cold], units[cold]
+                )
+        return _error_values(solved, converged, at_nominal, which), solved, converged
 
     # golden section on [low, high], all candidates at once
     inner_low = high - _GOLDEN * (high - low)
     inner_high = low + _GOLDEN * (high - low)
-    value_low, value_high = evaluate(inner_low), evaluate(inner_high)
+    value_low, pose_low, ok_low = evaluate(inner_low)
+    value_high, pose_high, ok_high = evaluate(inner_high)
     for _ in range(GOLDEN_STEPS):
         left = value_low > value_high  # the maximum is in [low, inner_high]
         high = np.where(left, inner_high, high)
         low = np.where(left, low, inner_low)
         keep = np.where(left, inner_low, inner_high)
         kept_value = np.where(left, value_low, value_high)
+        kept_pose = np.where(left[:, None], pose_low, pose_high)
+        kept_ok = np.where(left, ok_low, ok_high)
         fresh = np.where(left, high - _GOLDEN * (high - low), low + _GOLDEN * (high - low))
-        fresh_value = evaluate(fresh)
+        fresh_value, fresh_pose, fresh_ok = evaluate(fresh, (keep, kept_pose, kept_ok))
         inner_low = np.where(left, fresh, keep)
         value_low = np.where(left, fresh_value, kept_value)
+        pose_low = np.where(left[:, None], fresh_pose, kept_pose)
+        ok_low = np.where(left, fresh_ok, kept_ok)
         inner_high = np.where(left, keep, fresh)
         value_high = np.where(left, kept_value, fresh_value)
+        pose_high = np.where(left[:, None], kept_pose, fresh_pose)
+        ok_high = np.where(left, kept_ok, fresh_ok)
     found = np.where(value_low >= value_high, inner_low, inner_high)
     found_value = np.maximum(value_low, value_high)
 
