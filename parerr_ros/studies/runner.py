@@ -24,12 +24,22 @@ from collections.abc import Callable, Iterator
 from .params import design_id
 from .scoring import ScoringSettings, judge
 from .table import ResultsTable
-from .tasks import CandidateBatch, score_candidates
+from .tasks import CandidateBatch, score_candidates, warm_up
 
 #: ``batch_size`` that spreads a call's designs over the cluster's worker threads.
 SPREAD = 0
 #: Tasks per worker thread when a call is spread (load balance against round trips).
-TASKS_PER_THREAD = 3
+TASKS_PER_THREAD = 5
+#: Dask settings of the default LocalCluster (its workers inherit them): no statistical
+#: profiler in the workers, and the periodic housekeeping (event-loop watchdog, system
+#: monitor, work stealing) at 1-5 s instead of 20-500 ms. On two cores, an idle cluster's
+#: callbacks took 7 % of a core in this process alone (0.4 s instead of 1.0 s per 15 s).
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.scheduler.work-stealing-interval": "1s",
+}
 
 
 @contextlib.contextmanager
@@ -41,6 +51,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             LocalCluster with ``workers`` single-threaded worker processes (None: one per
             core).
     """
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -56,14 +67,17 @@ def dask_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     # finished rows and shuts the cluster down itself.
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        cluster = LocalCluster(
-            n_workers=count,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",
-            silence_logs=logging.ERROR,
-            env={"PARERR_THREADS": "1"},
-        )
+        # No dashboard, and quiet housekeeping: on two cores its periodic callbacks take
+        # CPU time from the scoring (nobody looks at them here).
+        with dask.config.set(LOCAL_CLUSTER_CONFIG):
+            cluster = LocalCluster(
+                n_workers=count,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                env={"PARERR_THREADS": "1"},
+            )
     finally:
         signal.signal(signal.SIGINT, previous)
     client = Client(cluster)
@@ -159,6 +173,19 @@ class StudyRunner:
         self.skipped = 0
         self._stored_before = set(table.rows)
         self._feasible = sum(1 for row in table.rows.values() if row["feasible"])
+        self._warming = self._warm_up_workers()
+
+    def _warm_up_workers(self) -> list:
+        """Load the kernels on every worker now, while this process sets the search up, so
+        that no generation waits for a worker's first load (about a second each). The
+        futures are kept: a released future's task may never run."""
+        try:
+            workers = list(self.client.scheduler_info()["workers"])
+        except Exception:  # noqa: BLE001 - a client without the query: the first task loads
+            return []
+        return [
+            self.client.submit(warm_up, self.settings, workers=[w], pure=False) for w in workers
+        ]
 
     def judge(self, row: dict) -> tuple[bool, str]:
         """Feasibility of a row under this study's constraints."""

@@ -121,3 +121,14 @@ def score_candidates(batch: CandidateBatch, settings: ScoringSettings) -> list[d
             continue
         rows.extend(score_batch([(identifier, values, mapping)], settings))
     return rows
+
+
+def warm_up(settings: ScoringSettings) -> None:
+    """Load the backend the scoring of ``settings`` uses (on a worker, before its first task)."""
+    from parerr_ros.accuracy import compiled_available, select_backend
+
+    os.environ.setdefault("PARERR_THREADS", "1")
+    if compiled_available():
+        for method in {"corners", settings.method}:
+            if method != "exhaustive":
+                select_backend(method, "compiled")
