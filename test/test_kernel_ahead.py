@@ -63,6 +63,17 @@ def test_ahead_kernel_is_not_used_once_a_source_changes(tmp_path, edited):
     assert not kernel_build.ahead_key_matches(folder)
 
 
+def test_ahead_kernel_is_not_used_on_another_cpu(tmp_path, monkeypatch):
+    """The module is compiled for the host CPU: on another CPU (a migrated VM) its key fails."""
+    folder = _scratch_copy(tmp_path)
+    kernel_build.ahead_key_file(folder).write_text(kernel_build.build_key(folder) + "\n")
+    assert kernel_build.ahead_key_matches(folder)
+    here = kernel_build.cpu_description()
+    assert "flags" in here or "Features" in here or here.strip()
+    monkeypatch.setattr(kernel_build, "cpu_description", lambda: here + " avx512f")
+    assert not kernel_build.ahead_key_matches(folder)
+
+
 def test_an_edited_enum_code_drops_the_cached_kernels(tmp_path):
     """The kernels freeze results.py's codes at compile time: a changed code must drop every
     cached kernel (numba alone would only watch each kernel function's own file)."""

@@ -16,10 +16,10 @@ This is the public face of the kernel build for ``tools/build_kernel.py`` (``mak
   lets a process that only needs the corners run without importing numba (about 0.6 s of
   imports and type registries before the first kernel call, measured). It is used only when
   it was built from the kernel sources as they are now: the build writes :func:`build_key` (a
-  hash of those sources and of the numpy and Python it was built for) next to the module, and
-  :func:`ahead_corner_kernel` returns None when the key differs (a source edited since,
-  another venv's numpy) or the module is missing (colcon builds, a fresh checkout before
-  ``make setup``).
+  hash of those sources, of the numpy and Python it was built for, and of the CPU) next to the
+  module, and :func:`ahead_corner_kernel` returns None when the key differs (a source edited
+  since, another venv's numpy, another CPU) or the module is missing (colcon builds, a fresh
+  checkout before ``make setup``).
 """
 
 from __future__ import annotations
@@ -73,13 +73,33 @@ def source_paths(folder: Path = HERE) -> list[Path]:
     return [folder / name for name in KERNEL_SOURCES]
 
 
+def cpu_description() -> str:
+    """The CPU the process runs on, as the kernel's code depends on it: the model and the
+    instruction-set flags (Linux's /proc/cpuinfo, first processor), else ``platform``'s
+    names. Reading it costs a file read, not numba's import."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(errors="replace")
+    except OSError:
+        return f"{platform.machine()} {platform.processor()}"
+    wanted = ("vendor_id", "model name", "flags", "Features", "CPU part")
+    lines = []
+    for line in text.split("\n\n", 1)[0].splitlines():
+        name = line.split(":", 1)[0].strip()
+        if name in wanted:
+            lines.append(line.strip())
+    return "; ".join(lines) or f"{platform.machine()} {platform.processor()}"
+
+
 def build_key(folder: Path = HERE) -> str:
-    """Hash of the kernel sources in ``folder``, the numpy version and the interpreter (hex)."""
+    """Hash of the kernel sources in ``folder``, the numpy version, the interpreter and the
+    CPU (hex): the module is compiled for the host CPU, and a checkout may move to another
+    one (a migrated VM, a shared home), where its instructions could be missing."""
     digest = hashlib.sha256()
     for path in source_paths(folder):
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     digest.update(f"numpy {np.__version__}; {sys.version}; {platform.machine()}".encode())
+    digest.update(cpu_description().encode())
     return digest.hexdigest()
 
 
