@@ -1,6 +1,7 @@
 """Design studies (parerr_ros.studies): tiny studies on Dask, checked against direct calls."""
 
 import copy
+import dataclasses
 import json
 import math
 import os
@@ -601,3 +602,25 @@ def test_certify_settings_are_checked():
         study_from_mapping(mapping)
     text = str(error.value)
     assert "certify.gap" in text and "certify.budget: unknown field" in text
+
+
+def test_required_poses_are_cached_per_exact_workspace():
+    """Two workspaces 1e-9 m apart are two cache entries (the printed key it had merged
+    them: numpy prints 8 digits), and each gets the grid of its own workspace."""
+    from parerr_ros.accuracy.workspace import RectangleWorkspace
+    from parerr_ros.studies import scoring
+
+    settings = ScoringSettings(orientations=(0.0,), step=0.01, method="corners", edge_points=21)
+    design = load_design("paper-3rpr")
+    # the nodes x = 0.1 m are inside the second rectangle, not the first (margin 1e-9 m)
+    lower = np.array([-0.1, -0.1])
+    first = RectangleWorkspace(lower=lower, upper=np.array([0.1 + 0.5e-9, 0.1]))
+    second = RectangleWorkspace(lower=lower, upper=np.array([0.1 + 1.5e-9, 0.1]))
+    assert repr(first) == repr(second)  # what the cache key was before
+    counts = []
+    for workspace in (first, second, first):
+        moved = dataclasses.replace(design, workspace=workspace)
+        poses = scoring.cached_required_poses(moved, settings)
+        assert np.array_equal(poses, scoring.required_poses(moved, settings))
+        counts.append(len(poses))
+    assert counts[0] == counts[2] != counts[1]

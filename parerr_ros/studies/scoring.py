@@ -10,7 +10,7 @@ errors in m and rad, strokes in each joint's unit (m or rad).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -92,9 +92,20 @@ def required_poses(design, settings: ScoringSettings) -> np.ndarray:
 _POSES: dict[tuple, np.ndarray] = {}
 
 
+def _workspace_key(workspace) -> tuple:
+    """The workspace's exact values (its kind and each field's float64 bytes and shape): a
+    repr would print 8 digits (two workspaces 1e-9 apart would share a key), and it cost
+    0.3 ms per design."""
+    return (workspace.kind,) + tuple(
+        (field.name, np.shape(value), np.asarray(value, dtype=float).tobytes())
+        for field in fields(workspace)
+        for value in (getattr(workspace, field.name),)
+    )
+
+
 def cached_required_poses(design, settings: ScoringSettings) -> np.ndarray:
     """:func:`required_poses`, computed once per workspace and settings in this process."""
-    key = (repr(design.workspace), settings.orientations, settings.step)
+    key = (_workspace_key(design.workspace), settings.orientations, settings.step)
     poses = _POSES.get(key)
     if poses is None:
         if len(_POSES) >= 8:
