@@ -125,10 +125,8 @@ def score_candidates(batch: CandidateBatch, settings: ScoringSettings) -> list[d
 
 def warm_up(settings: ScoringSettings) -> None:
     """Load the backend the scoring of ``settings`` uses (on a worker, before its first task)."""
-    from parerr_ros.accuracy import compiled_available, select_backend
+    from parerr_ros.accuracy import select_backend
 
     os.environ.setdefault("PARERR_THREADS", "1")
-    if compiled_available():
-        for method in {"corners", settings.method}:
-            if method != "exhaustive":
-                select_backend(method, "compiled")
+    for method in {"corners", settings.method}:
+        select_backend(method)  # the choice of a caller of unknown work: what scoring gets
