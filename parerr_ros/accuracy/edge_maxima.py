@@ -69,25 +69,17 @@ def _solve_at(design, nominal, q0, jacobian, units) -> tuple[np.ndarray, np.ndar
 
 def _step_from(design, nominal, q0, jacobian, anchor_units, anchor_pose, mode, units):
     """:func:`_solve_at` warm-started from a nearby solved box point (``anchor_units``,
-    ``anchor_pose``, both (M, 3), in the nominal mode): one continuation sub-step from it (the
-    test of :func:`.kinematics.direct_kinematics_continuation`: Newton converges within half
-    the first-order step of its prediction and det A keeps the nominal ``mode``'s sign); the
-    rows that fail it are solved by :func:`_solve_at`."""
+    ``anchor_pose``, both (M, 3), in the nominal mode): one continuation sub-step from it
+    (:func:`.kinematics.continuation_step`, with its test of the nominal ``mode``); the rows
+    that fail it are solved by :func:`_solve_at`."""
     q_anchor = q0 + anchor_units * design.eps
     q = q0 + units * design.eps
     _, a_matrix, b_diagonal = kinematics.constraint_jacobians(design, anchor_pose, q_anchor)
-    predicted = anchor_pose - kinematics.solve3(a_matrix, b_diagonal * (q - q_anchor))
-    solved, converged = kinematics.direct_kinematics_newton(design, q, predicted)
-    _, a_new, _ = kinematics.constraint_jacobians(design, solved, q)
     with np.errstate(invalid="ignore"):
-        first_order = kinematics.pose_distance(design, predicted, anchor_pose)
-        deviation = kinematics.pose_distance(design, solved, predicted)
-        good = (
-            converged
-            & (deviation <= 0.5 * first_order + 1e-12)
-            & (np.sign(kinematics.det3(a_new)) == mode)
+        solved, converged, _, _ = kinematics.continuation_step(
+            design, anchor_pose, a_matrix, b_diagonal, q, q - q_anchor, mode
         )
-    bad = np.flatnonzero(~good)
+    bad = np.flatnonzero(~converged)
     if bad.size:
         solved[bad], converged[bad] = _solve_at(
             design, nominal[bad], q0[bad], jacobian[bad], units[bad]

@@ -299,6 +299,21 @@ def direct_kinematics_continuation(
     return poses.reshape(shape), converged.reshape(shape[:-1])
 
 
+def continuation_step(design, previous, a_matrix, b_diagonal, q, step, mode):
+    """One sub-step of :func:`direct_kinematics_continuation` from solved poses ``previous``
+    (n, 3), with their A (n, 3, 3) and B diagonal (n, 3), to the joints ``q`` = theirs +
+    ``step`` (n, 3): Newton from the first-order prediction, accepted where it converges
+    within half the first-order step of that prediction and det A keeps the sign ``mode``
+    (n,) of the nominal assembly mode. Returns solved (n, 3), accepted (n,), and A, B there."""
+    predicted = previous - solve3(a_matrix, b_diagonal * step)
+    solved, converged = direct_kinematics_newton(design, q, predicted)
+    _, a_new, b_new = constraint_jacobians(design, solved, q)
+    deviation = pose_distance(design, solved, predicted)
+    first_order = pose_distance(design, predicted, previous)
+    accepted = converged & (deviation <= 0.5 * first_order + 1e-12) & (np.sign(det3(a_new)) == mode)
+    return solved, accepted, a_new, b_new
+
+
 def _continuation(design, q0, dq, nominal):
     """The adaptive continuation of :func:`direct_kinematics_continuation` on (n, 3) arrays."""
     count = len(nominal)
@@ -311,18 +326,10 @@ def _continuation(design, q0, dq, nominal):
     active = np.arange(count)  # elements still on their way; a, b, t, h are theirs
     t, h = t[active], h[active]
     while active.size:
-        previous = poses[active]
         step = h[:, None] * dq[active]
-        predicted = previous - solve3(a_matrix, b_diagonal * step)
         q = q0[active] + (t + h)[:, None] * dq[active]
-        solved, converged = direct_kinematics_newton(design, q, predicted)
-        _, a_new, b_new = constraint_jacobians(design, solved, q)
-        deviation = pose_distance(design, solved, predicted)
-        first_order = pose_distance(design, predicted, previous)
-        good = (
-            converged
-            & (deviation <= 0.5 * first_order + 1e-12)
-            & (np.sign(det3(a_new)) == mode[active])
+        solved, good, a_new, b_new = continuation_step(
+            design, poses[active], a_matrix, b_diagonal, q, step, mode[active]
         )
         poses[active[good]] = solved[good]
         a_matrix = np.where(good[:, None, None], a_new, a_matrix)
