@@ -29,11 +29,9 @@ or the test fails (a Type 2 singularity nearby, or the cell too large for the te
 
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass
-
 import numpy as np
 
+from .closure_bounds import closure_item_bounds
 from .design import RobotDesign
 from .interval_kinematics import (
     gradient_enclosure,
@@ -46,72 +44,67 @@ from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
 from .kinematics import det3
+from .krawczyk_parts import (
+    INFLATION,
+    ROUNDING_MARGIN,
+    CellReason,
+    ItemBounds,
+    affine_maxima,
+    contraction_magnitude,
+    grown_boxes,
+    half_width,
+    krawczyk_tries,
+    remainder_bound,
+)
 
-#: Relative margin on the floating-point sums after the interval enclosure (see module doc).
-ROUNDING_MARGIN = 1e-13
-
-#: Krawczyk tries per cell (each inflates the trial box D by :data:`INFLATION`).
-KRAWCZYK_TRIES = 4
-INFLATION = 1.5
-
-
-class CellReason(enum.IntEnum):
-    """Why a cell has no bound (0: it has one). Ordered by precedence when several apply."""
-
-    CERTIFIED = 0
-    UNREACHABLE = 1
-    JOINT_LIMITS = 2
-    TYPE1 = 3
-    TYPE2 = 4
-    NOT_PROVEN = 5
-
-    @property
-    def label(self) -> str:
-        return _LABELS[self]
-
-
-_LABELS = {
-    CellReason.CERTIFIED: "certified",
-    CellReason.UNREACHABLE: "unreachable pose (a leg cannot reach)",
-    CellReason.JOINT_LIMITS: "joint limits crossed",
-    CellReason.TYPE1: "Type 1 singularity (a leg's inverse kinematics degenerates)",
-    CellReason.TYPE2: "Type 2 singularity (det of dg/dp changes sign)",
-    CellReason.NOT_PROVEN: "uniqueness of the assembly-mode solution not provable",
-}
-
+#: The forms :func:`item_bounds` tries, in order (see there).
+ITEM_FORMS = ("closure", "inverse")
 
 #: Newton steps (in joint space, with the point inverse) towards the centre solution.
 NEWTON_STEPS = 5
 
-_CORNER_SIGNS = np.array([[1.0 if (i >> b) & 1 else -1.0 for b in range(3)] for i in range(8)])
-
-
-@dataclass(frozen=True)
-class ItemBounds:
-    """Bounds over N items, each a cell of nominal poses times a sub-box of joint errors.
-
-    Attributes:
-        reason: (N,) :class:`CellReason` codes; the bounds hold where it is CERTIFIED.
-        position, orientation: (N,) upper bounds of |d_xy| [m] and |d_phi| [rad] over the item.
-        centre_error: (N, 3) d*, the error at the item's centre (nominal pose and joint errors).
-        box_radius: (N, 3) D: for every (p0, dq) of the item the actual pose is the only one in
-            p0 + d* + [-D, D] [m, m, rad].
-        enclosure_radius: (N, 3) K <= D: it lies in p0 + d* + [-K, K].
-        joint_reach: (N, 3) the trial radius D that the joint sub-box alone asks for,
-            INFLATION (|Y| r + |Y n|) [m, m, rad]: against the cell's half widths, it says
-            whether a failed test is the cell's width or the joint box's.
-    """
-
-    reason: np.ndarray
-    position: np.ndarray
-    orientation: np.ndarray
-    centre_error: np.ndarray
-    box_radius: np.ndarray
-    enclosure_radius: np.ndarray
-    joint_reach: np.ndarray
-
 
 def item_bounds(
+    design: RobotDesign,
+    cells: np.ndarray,
+    dq_lo: np.ndarray,
+    dq_hi: np.ndarray,
+    forms: tuple[str, ...] | None = None,
+) -> ItemBounds:
+    """Certified bounds over items, ``cells`` (N, 6) as x_lo, x_hi, y_lo, y_hi, phi_lo,
+    phi_hi [m, rad] and joint-error sub-boxes ``dq_lo``, ``dq_hi`` (N, 3) [rad or m]: each item
+    is tried in the ``forms`` in order, the closure form (:mod:`.closure_bounds`) and the
+    inverse-kinematics one (:func:`inverse_form_bounds`); an item keeps the first proof that
+    holds. Both prove the same statement, so their items mix in one certificate."""
+    count = cells.shape[0]
+    nan3 = np.full((count, 3), np.nan)
+    merged = ItemBounds(
+        reason=np.full(count, CellReason.NOT_PROVEN, dtype=np.int8),
+        position=np.full(count, np.nan),
+        orientation=np.full(count, np.nan),
+        centre_error=nan3.copy(),
+        box_radius=nan3.copy(),
+        enclosure_radius=nan3.copy(),
+        joint_reach=nan3.copy(),
+        cell_limited=np.full(count, np.nan),
+    )
+    pending = np.arange(count)
+    for form in ITEM_FORMS if forms is None else forms:
+        if pending.size == 0:
+            break
+        prove = closure_item_bounds if form == "closure" else inverse_form_bounds
+        result = prove(design, cells[pending], dq_lo[pending], dq_hi[pending])
+        for field in ItemBounds.__dataclass_fields__:
+            if field != "cell_limited":
+                getattr(merged, field)[pending] = getattr(result, field)
+        if result.cell_limited is not None:  # the first form that says keeps its say
+            said = np.isnan(merged.cell_limited[pending])
+            merged.cell_limited[pending[said]] = result.cell_limited[said]
+        pending = pending[result.reason != CellReason.CERTIFIED]
+    return merged
+
+
+def inverse_form_bounds(
     design: RobotDesign, cells: np.ndarray, dq_lo: np.ndarray, dq_hi: np.ndarray
 ) -> ItemBounds:
     """Certified bounds over items: ``cells`` (N, 6) as x_lo, x_hi, y_lo, y_hi, phi_lo,
@@ -137,7 +130,7 @@ def item_bounds(
     count = cells.shape[0]
     x, y, phi = (Interval.hull(cells[:, 2 * k], cells[:, 2 * k + 1]) for k in range(3))
     centre = np.stack([x.mid, y.mid, phi.mid], axis=1)
-    half = np.stack([_half_width(v) for v in (x, y, phi)], axis=1)  # h
+    half = np.stack([half_width(v) for v in (x, y, phi)], axis=1)  # h
     dq_centre = 0.5 * (dq_lo + dq_hi)
     dq_half = _up(np.maximum(dq_hi - dq_centre, dq_centre - dq_lo))  # r
 
@@ -166,11 +159,11 @@ def item_bounds(
     m_lo, m_hi, q_moved, _, _ = gradient_enclosure(
         design, *[Interval.point(v) for v in moved_point.T]
     )
-    at_centre = _contraction_magnitude(inverse, m_lo, m_hi)  # |I - Y G(p_c + d*)|
+    at_centre = contraction_magnitude(inverse, m_lo, m_hi)  # |I - Y G(p_c + d*)|
     residual = joint_difference(design, q_moved, target)
     residual_mid = residual.mid
     residual_image = np.einsum("nij,nj->ni", inverse, residual_mid)  # Y n
-    residual_spread = np.einsum("nij,nj->ni", inverse_abs, _half_width(residual))
+    residual_spread = np.einsum("nij,nj->ni", inverse_abs, half_width(residual))
 
     slope, slope_radius, slope_degenerate = _slope_image(
         design, inverse, x, y, phi, centre_error, b_lo, b_hi
@@ -189,47 +182,25 @@ def item_bounds(
         )
     ) * (1.0 + ROUNDING_MARGIN)
 
-    trial = INFLATION * fixed + 1e-300
-    proven = np.zeros(count, dtype=bool)
-    box_radius = np.full((count, 3), np.nan)
-    enclosure_radius = np.full((count, 3), np.nan)
-    contraction = np.full((count, 3, 3), np.nan)
-    pending = usable & ~(unreachable | degenerate | limits | slope_degenerate)
-    pending &= np.isfinite(fixed).all(axis=1)
-    for _ in range(KRAWCZYK_TRIES):
-        index = np.flatnonzero(pending)
-        if index.size == 0:
-            break
-        grown = [
-            Interval(
-                _down(v.lo[index] + centre_error[index, k] - trial[index, k]),
-                _up(v.hi[index] + centre_error[index, k] + trial[index, k]),
-            )
-            for k, v in enumerate((x, y, phi))
-        ]
+    def contraction_at(index, trial):
+        grown = grown_boxes((x, y, phi), centre_error, index, trial)
         magnitude, e_degenerate = _contraction_over(
             design, inverse[index], grown, moved_point[index], at_centre[index]
         )
-        radius = (fixed[index] + np.einsum("nij,nj->ni", magnitude, trial[index])) * (
-            1.0 + ROUNDING_MARGIN
-        )
-        ok = ~e_degenerate & np.isfinite(radius).all(axis=1) & (radius < trial[index]).all(1)
-        done = index[ok]
-        proven[done] = True
-        box_radius[done] = trial[done]
-        enclosure_radius[done] = radius[ok]
-        contraction[done] = magnitude[ok]
-        pending[done] = False
-        retry = index[~ok]
-        bigger = np.where(np.isfinite(radius[~ok]), radius[~ok], 0.0)
-        trial[retry] = INFLATION * np.maximum(bigger, trial[retry])
+        return magnitude, ~e_degenerate
 
-    remainder = (
-        residual_spread
-        + np.einsum("nij,nj->ni", slope_radius, half)
-        + np.einsum("nij,nj->ni", contraction, enclosure_radius)
-    ) * (1.0 + ROUNDING_MARGIN)
-    position, orientation = _affine_maxima(
+    pending = usable & ~(unreachable | degenerate | limits | slope_degenerate)
+    pending &= np.isfinite(fixed).all(axis=1)
+    outcome = krawczyk_tries(fixed, pending, contraction_at)
+    proven, box_radius, enclosure_radius = (
+        outcome.proven,
+        outcome.box_radius,
+        outcome.enclosure_radius,
+    )
+    remainder = remainder_bound(
+        (residual_spread, np.einsum("nij,nj->ni", slope_radius, half)), outcome
+    )
+    position, orientation = affine_maxima(
         centre_error - residual_image, inverse, slope, half, dq_half, remainder
     )
     joint_reach = INFLATION * (linear_abs + np.abs(residual_image) + residual_spread)
@@ -309,7 +280,7 @@ def _contraction_over(design, inverse, grown, centre_point, at_centre):
     a point of each box: G(p) in G(c) + sum_k H_k(E) (p - c)_k, with |I - Y G(c)| bounded by
     ``at_centre``. Also (N,) degenerate."""
     h_lo, h_hi, e_lo, e_hi, degenerate = hessian_enclosure(design, *grown)
-    plain = _contraction_magnitude(inverse, e_lo, e_hi)
+    plain = contraction_magnitude(inverse, e_lo, e_hi)
     reach = np.stack(
         [
             _up(np.maximum(v.hi - centre_point[:, k], centre_point[:, k] - v.lo))
@@ -330,45 +301,6 @@ def _contraction_over(design, inverse, grown, centre_point, at_centre):
     return np.minimum(plain, mean_value), degenerate
 
 
-def _affine_maxima(constant, inverse, slope, half, dq_half, remainder):
-    """Upper bounds of |d_xy| and |d_phi| over an item, d = constant + Y v - P u + rho with
-    |u| <= h, |v| <= r, |rho| <= remainder: the affine part's largest norm is at one of the 64
-    vertices (a norm of an affine map is convex), and each sum is rounded up."""
-    signs = _CORNER_SIGNS
-    joint_corners = np.einsum("nij,nvj->nvi", inverse, dq_half[:, None, :] * signs)  # (N, 8, 3)
-    pose_corners = np.einsum("nij,nvj->nvi", slope, half[:, None, :] * signs)  # (N, 8, 3)
-    planar_sq = sum(
-        (
-            constant[:, None, None, axis]
-            + joint_corners[:, :, None, axis]
-            - pose_corners[:, None, :, axis]
-        )
-        ** 2
-        for axis in (0, 1)
-    )  # (N, 8, 8): the squared planar norm at each vertex pair
-    planar = np.sqrt(planar_sq.reshape(len(constant), -1).max(axis=1))
-    scale = (
-        np.abs(constant)
-        + np.einsum("nij,nj->ni", np.abs(inverse), dq_half)
-        + np.einsum("nij,nj->ni", np.abs(slope), half)
-    )
-    position = (
-        planar
-        + np.hypot(remainder[:, 0], remainder[:, 1])
-        + ROUNDING_MARGIN * np.hypot(scale[:, 0], scale[:, 1])
-    ) * (1.0 + ROUNDING_MARGIN)
-    orientation = (scale[:, 2] + remainder[:, 2] + ROUNDING_MARGIN * scale[:, 2]) * (
-        1.0 + ROUNDING_MARGIN
-    )
-    return position, orientation
-
-
-def _half_width(interval: Interval) -> np.ndarray:
-    """An upper bound of the distance from ``interval.mid`` to either end."""
-    mid = interval.mid
-    return _up(np.maximum(interval.hi - mid, mid - interval.lo))
-
-
 def _determinant_sign_changes(design, x, y, phi) -> np.ndarray:
     """(N,) True where det(dg/dp) has other signs at the cell's vertices than at its centre:
     the cell then holds a Type 2 singularity (or a Type 1 one, flagged first), by continuity."""
@@ -383,15 +315,3 @@ def _determinant_sign_changes(design, x, y, phi) -> np.ndarray:
                 g_lo, g_hi, _, _, _ = gradient_enclosure(design, *vertex, joints=False)
                 changes |= det3(0.5 * (g_lo + g_hi)) * det_centre < 0.0
     return changes
-
-
-def _contraction_magnitude(inverse: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> np.ndarray:
-    """An upper bound of |I - Y G| over G in [g_lo, g_hi], (N, 3, 3), rounding included:
-    |I - Y G_mid| + |Y| G_rad, plus a margin covering the float products and sums."""
-    g_mid = 0.5 * (g_lo + g_hi)
-    g_rad = _up(np.maximum(g_hi - g_mid, g_mid - g_lo))
-    identity = np.eye(3)
-    inverse_abs = np.abs(inverse)
-    magnitude = np.abs(identity - inverse @ g_mid) + inverse_abs @ g_rad
-    rounding = ROUNDING_MARGIN * (identity + inverse_abs @ np.abs(g_mid) + inverse_abs @ g_rad)
-    return (magnitude + rounding) * (1.0 + ROUNDING_MARGIN)

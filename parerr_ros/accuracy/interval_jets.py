@@ -32,10 +32,11 @@ class Jet:
     derivatives: tuple[Interval, ...]
 
     @classmethod
-    def variable(cls, value: Interval, index: int) -> Jet:
-        """The pose coordinate ``index`` (0 x, 1 y, 2 phi) over its box."""
+    def variable(cls, value: Interval, index: int, count: int = VARIABLES) -> Jet:
+        """The variable ``index`` of ``count`` over its box (by default the pose coordinates,
+        0 x, 1 y, 2 phi)."""
         zero, one = Interval.point(0.0), Interval.point(1.0)
-        return cls(value, tuple(one if k == index else zero for k in range(VARIABLES)))
+        return cls(value, tuple(one if k == index else zero for k in range(count)))
 
     @property
     def lo(self) -> np.ndarray:
@@ -126,7 +127,8 @@ def arctan2(y, x):
     d atan2(y, x) = (x dy - y dx) / (x^2 + y^2)."""
     if not (isinstance(y, Jet) or isinstance(x, Jet)):
         return interval_arctan2(y, x)
-    y, x = _as_jet(y), _as_jet(x)
+    count = len((y if isinstance(y, Jet) else x).derivatives)
+    y, x = _as_jet(y, count), _as_jet(x, count)
     value = interval_arctan2(y.value, x.value)
     norm = x.value.square() + y.value.square()
     return Jet(
@@ -138,8 +140,8 @@ def arctan2(y, x):
     )
 
 
-def _as_jet(value) -> Jet:
+def _as_jet(value, count: int) -> Jet:
     if isinstance(value, Jet):
         return value
     zero = Interval.point(0.0)
-    return Jet(value, (zero,) * VARIABLES)
+    return Jet(value, (zero,) * count)

@@ -67,6 +67,10 @@ START_CELLS = 16
 MAX_CELL_DEPTH = 9
 #: Items evaluated in one vectorized batch.
 BATCH = 40_000
+#: The share of the time budget the certification of cells may use: the rest is the
+#: refinement's, so that a budget spent on a hard band still leaves a tight bound over the
+#: certified rest (the band is flagged).
+CERTIFICATION_SHARE = 0.6
 #: Starting joint leaves per run of cells in the certification (memory).
 CHUNK_LEAVES = 400_000
 #: Poses per batch of cell centres (the largest corner values of each error) that get the
@@ -123,8 +127,10 @@ class _Search:
         self.position_lower = Attained()
         self.orientation_lower = Attained()
 
-    def out_of_budget(self) -> bool:
-        return time.monotonic() - self.started > self.max_seconds or self.evaluated > self.max_items
+    def out_of_budget(self, share: float = 1.0) -> bool:
+        """True once ``share`` of the time budget, or the item budget, is spent."""
+        elapsed = time.monotonic() - self.started
+        return elapsed > share * self.max_seconds or self.evaluated > self.max_items
 
     def report(self, fraction: float, text: str) -> None:
         if self.progress is not None:
@@ -205,7 +211,7 @@ class _Search:
             status, halted = self._certify_in_chunks(pending, levels, parts)
             failing = status > 0
             small = cell_sizes(pending, self.lever) <= 2.0 * self.min_side * 1.000001
-            final = failing & (small | self.out_of_budget())
+            final = failing & (small | self.out_of_budget(CERTIFICATION_SHARE))
             flagged.extend(zip(pending[final], status[final].tolist(), strict=True))
             children = split_cells(pending[failing & ~final], self.lever)
             # a half starts one joint level coarser than where its cell gave up: the levels
@@ -258,12 +264,12 @@ class _Search:
         halted = np.minimum(levels, MAX_JOINT_LEVEL)
         proven_leaves: list[tuple] = []
         for _ in range(MAX_JOINT_LEVEL + 1):
-            if not leaf_cell.size or self.out_of_budget():
+            if not leaf_cell.size or self.out_of_budget(CERTIFICATION_SHARE):
                 break
             reason = np.empty(leaf_cell.size, dtype=np.int8)
             results = []
             for start in range(0, leaf_cell.size, BATCH):
-                if self.out_of_budget():
+                if self.out_of_budget(CERTIFICATION_SHARE):
                     reason[start:] = CellReason.NOT_PROVEN  # not evaluated: not proven
                     break
                 part = slice(start, start + BATCH)
@@ -278,7 +284,12 @@ class _Search:
             self.evaluated += leaf_cell.size
             good = reason == 0
             joint_reach = np.concatenate([b.joint_reach for b in results])
-            cell_bound = cell_half[leaf_cell] > (joint_reach * weights).max(axis=1)
+            cell_limited = np.concatenate([_cell_limited(b) for b in results])
+            cell_bound = np.where(
+                np.isnan(cell_limited),
+                cell_half[leaf_cell] > (joint_reach * weights).max(axis=1),
+                cell_limited > 0.5,
+            )
             proven_leaves.append(
                 (leaf_cell[good], leaf_lo[good], leaf_hi[good], select_leaves(results, good))
             )
@@ -384,6 +395,12 @@ class _Search:
                 "flagged": flagged_cells,
             },
         )
+
+
+def _cell_limited(bounds) -> np.ndarray:
+    """The items' ``cell_limited`` (NaN where the bounds do not say)."""
+    said = getattr(bounds, "cell_limited", None)
+    return np.full(len(bounds.reason), np.nan) if said is None else said
 
 
 _HARD_REASONS = (CellReason.UNREACHABLE, CellReason.JOINT_LIMITS, CellReason.TYPE1)

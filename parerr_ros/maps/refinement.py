@@ -1,7 +1,9 @@
 """The certifier's refinement (:mod:`.certify`, step 2): items whose upper bound exceeds
 (1 + gap) L are halved, the cell or the joint sub-box, whichever is larger in pose space, until
 the relative gap is reached on both errors or the budget is spent. A half is used only when its
-enclosure lies in the uniqueness box of the certified item (its anchor) that holds it."""
+enclosure lies in the uniqueness box of the certified item (its anchor) that holds it; an item
+whose halves fail is halved the other way (joint sub-box instead of cell, or the reverse) the
+next time, and kept as it is only when both fail."""
 
 from __future__ import annotations
 
@@ -24,7 +26,7 @@ def refine(search, items: dict) -> tuple[dict, bool]:
     """Halve the items above (1 + gap) L until the gap is reached (or the budget is
     spent: then ``complete`` is False)."""
     anchors = (items["centre"].copy(), items["box"].copy())
-    frozen = np.zeros(len(items["pos"]), dtype=bool)
+    failed = np.zeros(len(items["pos"]), dtype=np.int8)  # bits: _CELL_FAILED, _JOINT_FAILED
     gap = search.gap
     while len(items["pos"]):
         gaps = (
@@ -46,18 +48,19 @@ def refine(search, items: dict) -> tuple[dict, bool]:
             items["pos"] / max(search.position_lower.value, 1e-300),
             items["ori"] / max(search.orientation_lower.value, 1e-300),
         )
-        index = np.flatnonzero(~frozen & (excess > 1.0 + 0.98 * gap))
+        index = np.flatnonzero((failed != _BOTH_FAILED) & (excess > 1.0 + 0.98 * gap))
         if not index.size:
             break
         index = index[np.argsort(-excess[index])][:STEP_ITEMS]
-        items, anchors, frozen = _halve(search, items, anchors, frozen, index)
+        items, anchors, failed = _halve(search, items, anchors, failed, index)
     return items, bool(len(items["pos"]))
 
 
-def _halve(search, items, anchors, frozen, index):
+def _halve(search, items, anchors, failed, index):
     """Replace items ``index`` by their halves (cell or joint sub-box, whichever is larger
-    in pose space); an item whose halves cannot all be bounded inside its anchor's
-    uniqueness box is kept as it is (frozen)."""
+    in pose space, unless that way failed before); an item whose halves cannot all be bounded
+    inside its anchor's uniqueness box is kept as it is, and its ``failed`` bits say which
+    way failed."""
     design, lever = search.design, search.lever
     anchor_centre, anchor_box = anchors
     half = half_sizes(items["cells"][index], lever)
@@ -66,14 +69,17 @@ def _halve(search, items, anchors, frozen, index):
     split_cell = half.max(axis=1) >= image.max(axis=1)
     can_cell = cell_sizes(items["cells"][index], lever) > search.min_side / 2**REFINE_EXTRA_DEPTH
     can_joint = (joint_half > 0.5 * search.eps / 2**MAX_JOINT_DEPTH).any(axis=1)
+    tried = failed[index]
+    can_cell &= (tried & _CELL_FAILED) == 0
+    can_joint &= (tried & _JOINT_FAILED) == 0
     split_cell = np.where(
         can_cell & ~can_joint, True, np.where(can_joint & ~can_cell, False, split_cell)
     )
     stuck = ~(can_cell | can_joint)
-    frozen[index[stuck]] = True
+    failed[index[stuck]] = _BOTH_FAILED
     index, split_cell, image = index[~stuck], split_cell[~stuck], image[~stuck]
     if not index.size:
-        return items, anchors, frozen
+        return items, anchors, failed
     child_cells, child_lo, child_hi, parent = [], [], [], []
     cell_rows = index[split_cell]
     if cell_rows.size:
@@ -112,7 +118,10 @@ def _halve(search, items, anchors, frozen, index):
     np.logical_and.at(parent_ok, parent, valid | ~meets)
     replaced = np.zeros(len(items["pos"]), dtype=bool)
     replaced[index] = parent_ok[index]
-    frozen[index[~parent_ok[index]]] = True
+    refused = ~parent_ok[index]
+    failed[index[refused]] |= np.where(split_cell[refused], _CELL_FAILED, _JOINT_FAILED).astype(
+        np.int8
+    )
     take = parent_ok[parent] & meets
     if cell_rows.size:
         new_cells = child_cells[: 2 * cell_rows.size][take[: 2 * cell_rows.size]]
@@ -132,5 +141,9 @@ def _halve(search, items, anchors, frozen, index):
         np.concatenate([anchor_centre[keep], anchor_centre[parent[take]]]),
         np.concatenate([anchor_box[keep], anchor_box[parent[take]]]),
     )
-    frozen = np.concatenate([frozen[keep], np.zeros(int(take.sum()), dtype=bool)])
-    return items, anchors, frozen
+    failed = np.concatenate([failed[keep], np.zeros(int(take.sum()), dtype=np.int8)])
+    return items, anchors, failed
+
+
+_CELL_FAILED, _JOINT_FAILED = np.int8(1), np.int8(2)
+_BOTH_FAILED = _CELL_FAILED | _JOINT_FAILED

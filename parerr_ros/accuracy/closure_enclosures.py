@@ -1,0 +1,173 @@
+"""Interval enclosures of a design's closure equations F(s, q) = 0 and their partial
+derivatives over boxes of actual poses s = (x, y, phi) and joint values q, for the four leg kinds
+(:mod:`.legs`): the closure form of the certified bounds (:mod:`.cell_bounds`).
+
+Leg i's closure equation is f_i(C_i(s), q_i) = 0 with C_i = (x, y) + R(phi) c_i; its row of
+A = dF/ds is (df/dCx, df/dCy, df/dCy lever_x - df/dCx lever_y), (lever_x, lever_y) = R(phi) c_i,
+and B = dF/dq is diagonal with entries df_i/dq_i. Unlike the inverse-kinematics form g(s) = q,
+no leg length divides these rows, so A moves little over an error box near a Type 2 singularity.
+
+Every quantity is enclosed with outward rounding (:mod:`.intervals`); with jets
+(:mod:`.interval_jets`) as inputs the same formulas enclose the derivatives of A and B.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .design import RobotDesign
+from .interval_jets import Jet
+from .intervals import Interval
+
+
+@dataclass(frozen=True)
+class ClosureEnclosure:
+    """Enclosures over N boxes: the residual F (3 Intervals (N,)), A's rows (3 x 3 Intervals)
+    and B's diagonal (3 Intervals), leg by leg."""
+
+    residual: tuple
+    a_rows: tuple
+    b_diagonal: tuple
+
+    def a_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """A as (lo, hi) arrays (N, 3, 3), row i = leg i."""
+        return _stack_rows(self.a_rows)
+
+    def b_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """B's diagonal as (lo, hi) arrays (N, 3)."""
+        return (
+            np.stack([v.lo for v in self.b_diagonal], axis=-1),
+            np.stack([v.hi for v in self.b_diagonal], axis=-1),
+        )
+
+    def residual_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """F as (lo, hi) arrays (N, 3)."""
+        return (
+            np.stack([v.lo for v in self.residual], axis=-1),
+            np.stack([v.hi for v in self.residual], axis=-1),
+        )
+
+
+def _stack_rows(rows) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.stack([np.stack([e.lo for e in row], axis=-1) for row in rows], axis=-2)
+    hi = np.stack([np.stack([e.hi for e in row], axis=-1) for row in rows], axis=-2)
+    return lo, hi
+
+
+def leg_closure(leg, x, y, cos_phi, sin_phi, q):
+    """(f, its row of A (3 entries), df/dq) of one leg over boxes of s = (x, y, phi) (with
+    cos phi and sin phi enclosed) and of its joint value q: Intervals or jets of one shape."""
+    cx, cy = leg.platform
+    lever_x = cos_phi * cx - sin_phi * cy
+    lever_y = sin_phi * cx + cos_phi * cy
+    dx = x + lever_x - leg.base[0]
+    dy = y + lever_y - leg.base[1]
+    if leg.kind == ("RPR", 0):
+        sin_q, cos_q = q.sin(), q.cos()
+        value = dx * sin_q - dy * cos_q
+        grad_x, grad_y = sin_q, -cos_q
+        grad_q = dx * cos_q + dy * sin_q
+    elif leg.kind == ("RPR", 1):
+        value = 0.5 * (dx.square() + dy.square() - q.square())
+        grad_x, grad_y, grad_q = dx, dy, -q
+    elif leg.kind == ("PRR", 0):
+        ux, uy = (float(v) for v in leg.guide)
+        rx, ry = dx - q * ux, dy - q * uy
+        value = 0.5 * (rx.square() + ry.square() - float(leg.link_length) ** 2)
+        grad_x, grad_y = rx, ry
+        grad_q = -(rx * ux + ry * uy)
+    elif leg.kind == ("RRR", 0):
+        l1 = float(leg.proximal_length)
+        sin_q, cos_q = q.sin(), q.cos()
+        rx, ry = dx - l1 * cos_q, dy - l1 * sin_q
+        value = 0.5 * (rx.square() + ry.square() - float(leg.distal_length) ** 2)
+        grad_x, grad_y = rx, ry
+        grad_q = l1 * (rx * sin_q - ry * cos_q)
+    else:
+        raise ValueError(f"no closure model for leg kind {leg.kind}")
+    grad_phi = grad_y * lever_x - grad_x * lever_y
+    return value, (grad_x, grad_y, grad_phi), grad_q
+
+
+def closure_enclosure(
+    design: RobotDesign, x: Interval, y: Interval, phi: Interval, q: Interval
+) -> ClosureEnclosure:
+    """:class:`ClosureEnclosure` over the boxes ``x x y x phi`` (Intervals (N,)) of actual
+    poses and ``q`` (Interval (N, 3)) of joint values [rad or m]."""
+    cos_phi, sin_phi = phi.cos(), phi.sin()
+    terms = [leg_closure(leg, x, y, cos_phi, sin_phi, q[:, i]) for i, leg in enumerate(design.legs)]
+    return ClosureEnclosure(
+        residual=tuple(t[0] for t in terms),
+        a_rows=tuple(t[1] for t in terms),
+        b_diagonal=tuple(t[2] for t in terms),
+    )
+
+
+@dataclass(frozen=True)
+class ClosureDerivatives:
+    """Enclosures over N boxes of s x q of A and B and of their first derivatives, each as
+    (lo, hi) arrays: ``a`` (N, 3, 3); ``a_by_pose`` (N, 3, 3, 3), [n, i, j, k] = d A_ij / d s_k;
+    ``a_by_joint`` (N, 3, 3), [n, i, j] = d A_ij / d q_i (row i depends on q_i only); ``b``
+    (N, 3); ``b_by_pose`` (N, 3, 3), [n, i, k] = d B_i / d s_k; ``b_by_joint`` (N, 3),
+    d B_i / d q_i."""
+
+    a: tuple
+    a_by_pose: tuple
+    a_by_joint: tuple
+    b: tuple
+    b_by_pose: tuple
+    b_by_joint: tuple
+
+
+def closure_derivatives(
+    design: RobotDesign, x: Interval, y: Interval, phi: Interval, q: Interval
+) -> ClosureDerivatives:
+    """:class:`ClosureDerivatives` over the boxes ``x x y x phi`` (Intervals (N,)) and ``q``
+    (Interval (N, 3)), by first-order jets in (x, y, phi, q_i) through :func:`leg_closure`."""
+    pose = [Jet.variable(v, k, 4) for k, v in enumerate((x, y, phi))]
+    cos_phi, sin_phi = pose[2].cos(), pose[2].sin()
+    rows, joints = [], []
+    for i, leg in enumerate(design.legs):
+        _, row, grad_q = leg_closure(
+            leg, pose[0], pose[1], cos_phi, sin_phi, Jet.variable(q[:, i], 3, 4)
+        )
+        rows.append(row)
+        joints.append(grad_q)
+    shape = np.shape(x.lo)
+
+    def side_of(interval, side):  # constant derivatives are scalars: give them the boxes' shape
+        return np.broadcast_to(getattr(interval, side), shape)
+
+    out = []
+    for side in ("lo", "hi"):
+        out.append(
+            (
+                np.stack([np.stack([side_of(e.value, side) for e in r], -1) for r in rows], -2),
+                np.stack(
+                    [
+                        np.stack(
+                            [
+                                np.stack([side_of(d, side) for d in e.derivatives[:3]], -1)
+                                for e in r
+                            ],
+                            -2,
+                        )
+                        for r in rows
+                    ],
+                    -3,
+                ),
+                np.stack(
+                    [np.stack([side_of(e.derivatives[3], side) for e in r], -1) for r in rows], -2
+                ),
+                np.stack([side_of(b.value, side) for b in joints], -1),
+                np.stack(
+                    [np.stack([side_of(d, side) for d in b.derivatives[:3]], -1) for b in joints],
+                    -2,
+                ),
+                np.stack([side_of(b.derivatives[3], side) for b in joints], -1),
+            )
+        )
+    lo, hi = out
+    return ClosureDerivatives(*((lo[k], hi[k]) for k in range(6)))
