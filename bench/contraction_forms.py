@@ -13,7 +13,9 @@ set. At a pose of paper-3rpr 5 mm from its singular circle (the worst pose certi
 
 Beside the row sums (which mix m and rad), the spectral radius of |I - Y M|: the test can
 contract with some box shape D (|I - Y M| D < D) only where it is below 1. Point values: no
-interval enclosure can do better than these.
+interval enclosure can do better than these, and a plain one does far worse (docs/
+certified-bound.md, "Limits, measured": the closure form needs its mean-value form to
+contract).
 
     .venv-jazzy/bin/python bench/contraction_forms.py
 """
