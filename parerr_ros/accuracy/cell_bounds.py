@@ -25,6 +25,11 @@ outward-rounded enclosure (:mod:`.intervals`) and a relative margin of
 A cell gets no bound (a reason instead) where g or its derivative cannot be enclosed (a leg
 cannot reach, or a Type 1 singularity may lie in E), the joint box may leave the joint limits,
 or the test fails (a Type 2 singularity nearby, or the cell too large for the test).
+
+That is this module's own form, :func:`inverse_form_bounds`. :func:`item_bounds`, which the
+certifier calls, first tries the same statement in the closure form F(s, q) = 0
+(:mod:`.closure_bounds`), which contracts near a Type 2 singularity where this form cannot,
+and gives this form the items it cannot prove.
 """
 
 from __future__ import annotations
@@ -92,7 +97,9 @@ def item_bounds(
     for form in ITEM_FORMS if forms is None else forms:
         if pending.size == 0:
             break
-        prove = closure_item_bounds if form == "closure" else inverse_form_bounds
+        prove = _FORMS.get(form)
+        if prove is None:
+            raise ValueError(f"unknown form {form!r} (known: {', '.join(_FORMS)})")
         result = prove(design, cells[pending], dq_lo[pending], dq_hi[pending])
         for field in ItemBounds.__dataclass_fields__:
             if field != "cell_limited":
@@ -224,6 +231,9 @@ def inverse_form_bounds(
         enclosure_radius=enclosure_radius,
         joint_reach=joint_reach,
     )
+
+
+_FORMS = {"closure": closure_item_bounds, "inverse": inverse_form_bounds}
 
 
 def _slope_image(design, inverse, x, y, phi, centre_error, b_lo, b_hi):
