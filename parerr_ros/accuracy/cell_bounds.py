@@ -42,7 +42,6 @@ from .interval_kinematics import (
     gradient_enclosure,
     hessian_enclosure,
     joint_difference,
-    limits_crossed,
     point_jacobian,
 )
 from .intervals import Interval
@@ -54,6 +53,7 @@ from .krawczyk_parts import (
     ROUNDING_MARGIN,
     CellReason,
     ItemBounds,
+    ItemFrame,
     affine_maxima,
     contraction_magnitude,
     grown_boxes,
@@ -93,6 +93,7 @@ def item_bounds(
         joint_reach=nan3.copy(),
         cell_limited=np.full(count, np.nan),
     )
+    frame = ItemFrame.build(design, cells, dq_lo, dq_hi)
     pending = np.arange(count)
     for form in ITEM_FORMS if forms is None else forms:
         if pending.size == 0:
@@ -100,7 +101,7 @@ def item_bounds(
         prove = _FORMS.get(form)
         if prove is None:
             raise ValueError(f"unknown form {form!r} (known: {', '.join(_FORMS)})")
-        result = prove(design, cells[pending], dq_lo[pending], dq_hi[pending])
+        result = prove(design, frame if pending.size == count else frame.subset(pending))
         for field in ItemBounds.__dataclass_fields__:
             if field != "cell_limited":
                 getattr(merged, field)[pending] = getattr(result, field)
@@ -111,11 +112,9 @@ def item_bounds(
     return merged
 
 
-def inverse_form_bounds(
-    design: RobotDesign, cells: np.ndarray, dq_lo: np.ndarray, dq_hi: np.ndarray
-) -> ItemBounds:
-    """Certified bounds over items: ``cells`` (N, 6) as x_lo, x_hi, y_lo, y_hi, phi_lo,
-    phi_hi [m, rad] and joint-error sub-boxes ``dq_lo``, ``dq_hi`` (N, 3) [rad or m].
+def inverse_form_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
+    """Certified bounds over the items of ``frame`` (:func:`item_bounds`) in the
+    inverse-kinematics form.
 
     With d* the error at the item's centre (p_c, dq_c), u = p0 - p_c, v = dq - dq_c and
     Y = (dg/dp)^-1 at p_c + d*, the error of (p0, dq) is d = d* + delta, where
@@ -134,15 +133,12 @@ def inverse_form_bounds(
     of the affine part d* - Y n + Y v - P u over the 64 vertices of the item (u, v), plus the
     remainder |Y| rad n + R h + |I - Y G(E)| K.
     """
-    count = cells.shape[0]
-    x, y, phi = (Interval.hull(cells[:, 2 * k], cells[:, 2 * k + 1]) for k in range(3))
-    centre = np.stack([x.mid, y.mid, phi.mid], axis=1)
-    half = np.stack([half_width(v) for v in (x, y, phi)], axis=1)  # h
-    dq_centre = 0.5 * (dq_lo + dq_hi)
-    dq_half = _up(np.maximum(dq_hi - dq_centre, dq_centre - dq_lo))  # r
-
-    b_lo, b_hi, q_cell, unreachable, degenerate = gradient_enclosure(design, x, y, phi)
-    limits = limits_crossed(design, q_cell)
+    x, y, phi = frame.cell
+    count = len(frame.centre)
+    centre, half = frame.centre, frame.half  # p_c, h
+    dq_centre, dq_half = frame.dq_centre, frame.dq_half  # dq_c, r
+    b_lo, b_hi = frame.gradient_lo, frame.gradient_hi
+    unreachable, degenerate, limits = frame.unreachable, frame.degenerate, frame.limits
 
     # d*: g(p_c + d*) = g(p_c) + dq_c, by Newton in joint space
     _, q_centre, inverse = point_jacobian(design, centre)

@@ -29,7 +29,7 @@ import numpy as np
 
 from .closure_enclosures import closure_derivatives, closure_enclosure
 from .design import RobotDesign
-from .interval_kinematics import gradient_enclosure, limits_crossed
+from .interval_kinematics import gradient_enclosure
 from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
@@ -39,10 +39,12 @@ from .krawczyk_parts import (
     ROUNDING_MARGIN,
     CellReason,
     ItemBounds,
+    ItemFrame,
     affine_maxima,
     contraction_magnitude,
     grown_boxes,
     krawczyk_tries,
+    mid_radius,
     remainder_bound,
 )
 
@@ -53,12 +55,6 @@ CELL_SHARE = 0.2
 
 #: Newton steps on the closure equations towards the centre solution d*.
 NEWTON_STEPS = 4
-
-
-def _mid_radius(lo: np.ndarray, hi: np.ndarray):
-    """A midpoint of [lo, hi] and an upper bound of its distance to either end."""
-    mid = 0.5 * lo + 0.5 * hi
-    return mid, _up(np.maximum(hi - mid, mid - lo))
 
 
 def _point_a(design, poses, q):
@@ -72,23 +68,20 @@ def _point_a(design, poses, q):
     return 0.5 * (a_lo + a_hi), 0.5 * (b_lo + b_hi), (r_lo, r_hi)
 
 
-def closure_item_bounds(design: RobotDesign, cells, dq_lo, dq_hi):
-    """Closure-form bounds over items: ``cells`` (N, 6) and joint sub-boxes (N, 3), as in
-    :func:`.cell_bounds.item_bounds`, as an :class:`.cell_bounds.ItemBounds` whose reasons are
-    CERTIFIED or NOT_PROVEN (the inverse-kinematics form gives the precise reasons)."""
-    count = cells.shape[0]
-    x, y, phi = (Interval.hull(cells[:, 2 * k], cells[:, 2 * k + 1]) for k in range(3))
-    centre = np.stack([x.mid, y.mid, phi.mid], axis=1)
-    half = np.stack([_mid_radius(v.lo, v.hi)[1] for v in (x, y, phi)], axis=1)
-    dq_centre = 0.5 * (dq_lo + dq_hi)
-    dq_half = _up(np.maximum(dq_hi - dq_centre, dq_centre - dq_lo))
-
-    g_lo, g_hi, q_cell, unreachable, degenerate = gradient_enclosure(design, x, y, phi)
-    limits = limits_crossed(design, q_cell)
+def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
+    """Closure-form bounds over the items of ``frame`` (:func:`.cell_bounds.item_bounds`), as
+    an :class:`ItemBounds` whose reasons are CERTIFIED or NOT_PROVEN (the inverse-kinematics
+    form gives the precise reasons)."""
+    x, y, phi = frame.cell
+    count = len(frame.centre)
+    centre, half = frame.centre, frame.half
+    dq_lo, dq_hi, dq_centre, dq_half = frame.dq_lo, frame.dq_hi, frame.dq_centre, frame.dq_half
+    g_lo, g_hi, q_cell = frame.gradient_lo, frame.gradient_hi, frame.joints
+    unreachable, degenerate, limits = frame.unreachable, frame.degenerate, frame.limits
     # g(p_c) enclosed, and the target joints g(p_c) + dq_c
     _, _, q_c, _, _ = gradient_enclosure(design, *[Interval.point(v) for v in centre.T])
     target = Interval(_down(q_c.lo + dq_centre), _up(q_c.hi + dq_centre))
-    target_mid, target_half = _mid_radius(target.lo, target.hi)  # |c| <= target_half
+    target_mid, target_half = mid_radius(target.lo, target.hi)  # |c| <= target_half
 
     # d*: F(p_c + d*, g(p_c) + dq_c) = 0 by Newton on the closure equations
     star = centre.copy()
@@ -117,7 +110,7 @@ def closure_item_bounds(design: RobotDesign, cells, dq_lo, dq_hi):
     # n = F(p_c + d*, g(p_c) + dq_c), enclosed
     at_star = closure_enclosure(design, *[Interval.point(v) for v in moved.T], target)
     n_lo, n_hi = at_star.residual_bounds()
-    n_mid, n_rad = _mid_radius(n_lo, n_hi)
+    n_mid, n_rad = mid_radius(n_lo, n_hi)
     residual_image = np.einsum("nij,nj->ni", inverse, n_mid)
     residual_spread = np.einsum("nij,nj->ni", inverse_abs, n_rad)
 
@@ -132,7 +125,7 @@ def closure_item_bounds(design: RobotDesign, cells, dq_lo, dq_hi):
         _up(np.maximum(q_cell.hi + dq_hi, target.hi)),
     )
     t_lo, t_hi = closure_enclosure(design, *shifted, joints_all).b_bounds()
-    t_mid, t_rad = _mid_radius(t_lo, t_hi)
+    t_mid, t_rad = mid_radius(t_lo, t_hi)
     s_mid, s_rad = _slope(design, x, y, phi, centre_error, q_cell, dq_centre, g_lo, g_hi)
     g_interval = Interval(g_lo, g_hi)
 
@@ -237,7 +230,7 @@ def _slope(design, x, y, phi, centre_error, q_cell, dq_centre, g_lo, g_hi):
     slope = change_a + Interval(change_b.lo[:, :, None], change_b.hi[:, :, None]) * Interval(
         g_lo, g_hi
     )
-    return _mid_radius(slope.lo, slope.hi)
+    return mid_radius(slope.lo, slope.hi)
 
 
 def _contraction(design, inverse, grown, joints, at_centre, gradient, half, trial, c_half, r):
@@ -257,7 +250,7 @@ def _contraction(design, inverse, grown, joints, at_centre, gradient, half, tria
     inverse_abs = np.abs(inverse)
 
     def image(lo, hi):  # |Y M| over M in [lo, hi] (N, i, j) -> (N, m, j), rounded up
-        mid, rad = _mid_radius(lo, hi)
+        mid, rad = mid_radius(lo, hi)
         return (
             np.abs(inverse @ mid)
             + inverse_abs @ rad

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .interval_kinematics import gradient_enclosure, limits_crossed
 from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
@@ -114,10 +115,74 @@ def affine_maxima(constant, inverse, slope, half, dq_half, remainder):
     return position, orientation
 
 
+@dataclass(frozen=True)
+class ItemFrame:
+    """What both forms start from, over N items: the cells' (x, y, phi) Intervals (N,), their
+    centres p_c and half widths h (N, 3), the joint sub-boxes' ends, centres dq_c and half
+    widths r (N, 3), and the cells' inverse-kinematics enclosures (G = dg/dp as lo, hi
+    (N, 3, 3), the joint values, unreachable, degenerate, joint limits crossed (N,)). Built by
+    :func:`.cell_bounds.item_bounds`, so that a form tried after another one does not
+    enclose the same cells again."""
+
+    cell: tuple
+    centre: np.ndarray
+    half: np.ndarray
+    dq_lo: np.ndarray
+    dq_hi: np.ndarray
+    dq_centre: np.ndarray
+    dq_half: np.ndarray
+    gradient_lo: np.ndarray
+    gradient_hi: np.ndarray
+    joints: Interval
+    unreachable: np.ndarray
+    degenerate: np.ndarray
+    limits: np.ndarray
+
+    @classmethod
+    def build(cls, design, cells: np.ndarray, dq_lo: np.ndarray, dq_hi: np.ndarray):
+        """The frame of ``cells`` (N, 6) as x_lo, x_hi, y_lo, y_hi, phi_lo, phi_hi [m, rad]
+        and joint sub-boxes ``dq_lo``, ``dq_hi`` (N, 3)."""
+        cell = tuple(Interval.hull(cells[:, 2 * k], cells[:, 2 * k + 1]) for k in range(3))
+        dq_centre = 0.5 * (dq_lo + dq_hi)
+        g_lo, g_hi, joints, unreachable, degenerate = gradient_enclosure(design, *cell)
+        return cls(
+            cell=cell,
+            centre=np.stack([v.mid for v in cell], axis=1),
+            half=np.stack([half_width(v) for v in cell], axis=1),
+            dq_lo=dq_lo,
+            dq_hi=dq_hi,
+            dq_centre=dq_centre,
+            dq_half=_up(np.maximum(dq_hi - dq_centre, dq_centre - dq_lo)),
+            gradient_lo=g_lo,
+            gradient_hi=g_hi,
+            joints=joints,
+            unreachable=unreachable,
+            degenerate=degenerate,
+            limits=limits_crossed(design, joints),
+        )
+
+    def subset(self, index: np.ndarray) -> ItemFrame:
+        """The frame of the items ``index``."""
+        return ItemFrame(
+            cell=tuple(v[index] for v in self.cell),
+            **{
+                name: getattr(self, name)[index]
+                for name in self.__dataclass_fields__
+                if name != "cell"
+            },
+        )
+
+
+def mid_radius(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A midpoint of [lo, hi] (as :attr:`.intervals.Interval.mid`) and an upper bound of its
+    distance to either end."""
+    mid = 0.5 * lo + 0.5 * hi
+    return mid, _up(np.maximum(hi - mid, mid - lo))
+
+
 def half_width(interval: Interval) -> np.ndarray:
     """An upper bound of the distance from ``interval.mid`` to either end."""
-    mid = interval.mid
-    return _up(np.maximum(interval.hi - mid, mid - interval.lo))
+    return mid_radius(interval.lo, interval.hi)[1]
 
 
 def contraction_magnitude(inverse: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> np.ndarray:
