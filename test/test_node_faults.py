@@ -302,6 +302,50 @@ sys.exit(run())
 """
 
 
+INTERRUPT_INSIDE_A_FUTURE = """
+import os, signal, sys
+import rclpy.task
+from parerr_ros.ros import entry, node
+armed = []
+built = rclpy.task.Future.__init__
+def interrupted_init(self, *args, **kwargs):  # Ctrl-C lands before the Future is built
+    if armed and armed.pop():
+        os.kill(os.getpid(), signal.SIGINT)
+    built(self, *args, **kwargs)
+rclpy.task.Future.__init__ = interrupted_init
+made = node.create_executor
+def arming_executor(context=None):
+    executor = made(context)
+    spin = executor.spin
+    def armed_spin():
+        armed.append(True)
+        spin()
+    executor.spin = armed_spin
+    return executor
+node.create_executor = arming_executor
+sys.exit(entry.run(["--ros-args", "--params-file", sys.argv[1]]))
+"""
+
+
+def test_ctrl_c_inside_an_rclpy_constructor_while_spinning_is_clean(tmp_path):
+    """SIGINT while the executor builds a Future (the first task it runs once spinning):
+    a clean exit 0 and no traceback. A KeyboardInterrupt raised there left a half-built
+    Future, whose ``__del__`` (Kilted's rclpy) printed a traceback."""
+    log = tmp_path / "spinning.mcap"
+    params = write_params(tmp_path / "params.yaml", mcap_path=str(log), diagnostics_period=0.05)
+    done = subprocess.run(
+        [sys.executable, "-c", INTERRUPT_INSIDE_A_FUTURE, str(params)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
+    with log.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+
+
 def test_ctrl_c_during_start_up_ends_in_one_line_and_a_readable_log(tmp_path):
     """SIGINT while the node sets itself up (its log already open) or while it imports
     rclpy: exit status 130, one line, no traceback; the log is closed, with its summary."""

@@ -7,7 +7,11 @@ Ctrl-C (SIGINT) at any moment ends in a clean exit, never a traceback and never 
   the command line's checks; the node's set-up; up to the first spin): the node closes what it
   had opened (the log is finalized), one line ``parerr_node: interrupted during start-up`` and
   exit status 130;
-- while spinning: a clean shutdown (log finalized, worker stopped), exit status 0.
+- while spinning: a clean shutdown (log finalized, worker stopped), exit status 0. There the
+  handler raises nothing: rclpy's own SIGINT handler shuts the context down, which ends the
+  spin as a SIGTERM does. A KeyboardInterrupt raised inside the executor could land in the
+  middle of a constructor of rclpy's (a ``Future`` in Kilted), whose ``__del__`` then prints a
+  traceback when the half-built object is collected.
 
 The SIGINT handler is installed first, before anything that takes time: it records the signal
 and raises KeyboardInterrupt where the start-up is. A KeyboardInterrupt that some library code
@@ -39,16 +43,20 @@ def interrupted_during_start_up() -> int:
 
 
 class _Interrupts:
-    """SIGINT recorded (``pending``); the first one raises KeyboardInterrupt where the main
-    thread is, later ones are only recorded (the clean-up it started runs to its end)."""
+    """SIGINT recorded (``pending``); during start-up the first one raises KeyboardInterrupt
+    where the main thread is, later ones are only recorded (the clean-up it started runs to its
+    end). Once ``spinning``, none raises: rclpy's handler has shut the context down."""
 
     def __init__(self) -> None:
         self.pending = False
+        self.spinning = False
         signal.signal(signal.SIGINT, self._on_sigint)
 
     def _on_sigint(self, signum, frame) -> None:
         if not self.pending:
             self.pending = True
+            if self.spinning:
+                return
             if critical.active() or _in_compiler_callback(frame):
                 # inside a critical section (a worker spawning), or numba's/llvmlite's ctypes
                 # callbacks (a kernel compiling at start-up, where CPython would print
@@ -102,10 +110,10 @@ def run(args: list[str] | None = None) -> int:
             executor.add_node(node)
         if interrupts.pending:  # a KeyboardInterrupt swallowed on the way: not lost
             raise KeyboardInterrupt
-        spinning = True
+        spinning = interrupts.spinning = True
         try:
             executor.spin()
-        except ExternalShutdownException:  # SIGTERM (rclpy's handler) while spinning
+        except ExternalShutdownException:  # SIGINT or SIGTERM (rclpy's handler) while spinning
             pass
     except BaseException as error:
         # a Ctrl-C during start-up, also when a library turned it into another exception
