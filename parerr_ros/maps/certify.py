@@ -75,7 +75,12 @@ CERTIFICATION_SHARE = 0.6
 CHUNK_LEAVES = 400_000
 #: Poses per batch of cell centres (the largest corner values of each error) that get the
 #: exact method for L.
-EXACT_CANDIDATES = 256
+EXACT_CANDIDATES = 64
+#: ... and only those whose corner value is within this share of L so far: a centre further
+#: below would raise L only where its edges beat its corners by more than that. L is attained
+#: whatever is chosen, so this only decides where the exact method is spent (its edge maxima
+#: cost about 300x the corners per pose on the 3-RPR, and were most of the refinement's L).
+EXACT_MARGIN = 0.05
 
 
 # ---------------------------------------------------------------------------- the driver
@@ -168,9 +173,13 @@ class _Search:
         self._raise_from(corners, points)
         ok = corners.status == Status.OK
         chosen = set()
-        for values in (corners.max_position_error, corners.max_orientation_error):
-            ranked = np.argsort(-np.where(ok, values, -np.inf))[:EXACT_CANDIDATES]
-            chosen.update(ranked[ok[ranked]].tolist())
+        for values, attained in (
+            (corners.max_position_error, self.position_lower),
+            (corners.max_orientation_error, self.orientation_lower),
+        ):
+            near_top = ok & (values >= (1.0 - EXACT_MARGIN) * attained.value)
+            ranked = np.argsort(-np.where(near_top, values, -np.inf))[:EXACT_CANDIDATES]
+            chosen.update(ranked[near_top[ranked]].tolist())
         if chosen:
             rows = np.array(sorted(chosen))
             self._raise_from(

@@ -103,7 +103,10 @@ def _halve(search, items, anchors, failed, index):
     child_cells = np.concatenate(child_cells)
     child_lo, child_hi = np.concatenate(child_lo), np.concatenate(child_hi)
     parent = np.concatenate(parent)
-    bounds = item_bounds(design, child_cells, child_lo, child_hi)
+    # the closure form only: here a refused half only makes its parent stay, so the reasons
+    # the inverse form gives (Type 1, limits) are not needed, and on the items the closure
+    # form refused it proved none (0 of 139,091 on paper-3rpr's disk x 0-10 deg)
+    bounds = item_bounds(design, child_cells, child_lo, child_hi, forms=("closure",))
     search.evaluated += len(parent)
     # the child's solution (in its enclosure) is the anchor's, unique in the anchor's box
     inside = (
@@ -131,8 +134,9 @@ def _halve(search, items, anchors, failed, index):
         "cells": child_cells[take],
         "lo": child_lo[take],
         "hi": child_hi[take],
-        "pos": bounds.position[take],
-        "ori": bounds.orientation[take],
+        # the parent's bound holds over the child too: the smaller of the two
+        "pos": np.minimum(bounds.position, items["pos"][parent])[take],
+        "ori": np.minimum(bounds.orientation, items["ori"][parent])[take],
         "centre": bounds.centre_error[take],
         "box": bounds.box_radius[take],
     }
