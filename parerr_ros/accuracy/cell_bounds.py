@@ -47,7 +47,6 @@ from .interval_kinematics import (
 from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
-from .kinematics import det3
 from .krawczyk_parts import (
     INFLATION,
     ROUNDING_MARGIN,
@@ -59,11 +58,15 @@ from .krawczyk_parts import (
     grown_boxes,
     half_width,
     krawczyk_tries,
+    refusal_reasons,
     remainder_bound,
 )
 
-#: The forms :func:`item_bounds` tries, in order (see there).
-ITEM_FORMS = ("closure", "inverse")
+#: The forms :func:`item_bounds` tries by default, in order (see there): the closure form
+#: alone. Tried after it, the inverse form proved none of the items it refused (0 of 139,091
+#: on paper-3rpr's disk x 0-10 deg, 0 of 54,765 on paper-3prr's triangle) for 10-20 % of the
+#: certifier's time; both forms give their refusals' reasons by the same rule.
+ITEM_FORMS = ("closure",)
 
 #: Newton steps (in joint space, with the point inverse) towards the centre solution.
 NEWTON_STEPS = 5
@@ -134,7 +137,6 @@ def inverse_form_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
     remainder |Y| rad n + R h + |I - Y G(E)| K.
     """
     x, y, phi = frame.cell
-    count = len(frame.centre)
     centre, half = frame.centre, frame.half  # p_c, h
     dq_centre, dq_half = frame.dq_centre, frame.dq_half  # dq_c, r
     b_lo, b_hi = frame.gradient_lo, frame.gradient_hi
@@ -208,15 +210,7 @@ def inverse_form_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
     )
     joint_reach = INFLATION * (linear_abs + np.abs(residual_image) + residual_spread)
 
-    reason = np.zeros(count, dtype=np.int8)
-    reason[~proven] = CellReason.NOT_PROVEN
-    unproven = np.flatnonzero(~proven)
-    if unproven.size:
-        changes = _determinant_sign_changes(design, x[unproven], y[unproven], phi[unproven])
-        reason[unproven[changes]] = CellReason.TYPE2
-    reason[degenerate | (slope_degenerate & ~proven)] = CellReason.TYPE1
-    reason[limits] = CellReason.JOINT_LIMITS
-    reason[unreachable] = CellReason.UNREACHABLE
+    reason = refusal_reasons(design, frame, proven, slope_degenerate)
     proven = reason == CellReason.CERTIFIED
     return ItemBounds(
         reason=reason,
@@ -305,19 +299,3 @@ def _contraction_over(design, inverse, grown, centre_point, at_centre):
     ) * (1.0 + ROUNDING_MARGIN)
     mean_value = np.where(np.isfinite(mean_value), mean_value, np.inf)
     return np.minimum(plain, mean_value), degenerate
-
-
-def _determinant_sign_changes(design, x, y, phi) -> np.ndarray:
-    """(N,) True where det(dg/dp) has other signs at the cell's vertices than at its centre:
-    the cell then holds a Type 2 singularity (or a Type 1 one, flagged first), by continuity."""
-    centre = [Interval.point(v.mid) for v in (x, y, phi)]
-    c_lo, c_hi, _, _, _ = gradient_enclosure(design, *centre, joints=False)
-    det_centre = det3(0.5 * (c_lo + c_hi))
-    changes = np.zeros(det_centre.shape, dtype=bool)
-    for vx in (x.lo, x.hi):
-        for vy in (y.lo, y.hi):
-            for vphi in (phi.lo, phi.hi):
-                vertex = [Interval.point(v) for v in (vx, vy, vphi)]
-                g_lo, g_hi, _, _, _ = gradient_enclosure(design, *vertex, joints=False)
-                changes |= det3(0.5 * (g_lo + g_hi)) * det_centre < 0.0
-    return changes

@@ -45,6 +45,7 @@ from .krawczyk_parts import (
     grown_boxes,
     krawczyk_tries,
     mid_radius,
+    refusal_reasons,
     remainder_bound,
 )
 
@@ -70,8 +71,7 @@ def _point_a(design, poses, q):
 
 def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
     """Closure-form bounds over the items of ``frame`` (:func:`.cell_bounds.item_bounds`), as
-    an :class:`ItemBounds` whose reasons are CERTIFIED or NOT_PROVEN (the inverse-kinematics
-    form gives the precise reasons)."""
+    an :class:`ItemBounds` (its reasons by :func:`.krawczyk_parts.refusal_reasons`)."""
     x, y, phi = frame.cell
     count = len(frame.centre)
     centre, half = frame.centre, frame.half
@@ -188,7 +188,10 @@ def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
         centre_error - residual_image, joint_coefficient, slope, half, dq_half, remainder
     )
     joint_reach = INFLATION * (linear_abs + np.abs(residual_image) + residual_spread)
-    reason = np.where(proven, CellReason.CERTIFIED, CellReason.NOT_PROVEN).astype(np.int8)
+    # a leg whose B_i may vanish over (cell + d*, Q): its inverse kinematics may degenerate
+    type1 = ((t_lo <= 0.0) & (t_hi >= 0.0)).any(axis=1) | ~np.isfinite(t_lo + t_hi).all(axis=1)
+    reason = refusal_reasons(design, frame, proven, type1)
+    proven = reason == CellReason.CERTIFIED
     return ItemBounds(
         reason=reason,
         position=np.where(proven, position, np.nan),

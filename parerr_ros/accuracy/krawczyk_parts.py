@@ -14,6 +14,7 @@ from .interval_kinematics import gradient_enclosure, limits_crossed
 from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
+from .kinematics import det3
 
 #: Relative margin on the floating-point sums after the interval enclosures: their error is
 #: below 4 ulp (1e-15), see docs/certified-bound.md.
@@ -262,3 +263,36 @@ def grown_boxes(cell, centre_error, index, trial) -> list:
         )
         for k, v in enumerate(cell)
     ]
+
+
+def refusal_reasons(design, frame: ItemFrame, proven: np.ndarray, type1: np.ndarray) -> np.ndarray:
+    """(N,) int8 :class:`CellReason` of each item: CERTIFIED where ``proven``; else, the
+    frame's unreachable pose or joint limits, a Type 1 singularity (the frame's, or where the
+    form's ``type1`` (N,) says one may lie in its box), a Type 2 one (the determinant changes
+    sign in the cell), in that order of precedence; otherwise NOT_PROVEN."""
+    x, y, phi = frame.cell
+    reason = np.where(proven, CellReason.CERTIFIED, CellReason.NOT_PROVEN).astype(np.int8)
+    unproven = np.flatnonzero(~proven)
+    if unproven.size:
+        changes = determinant_sign_changes(design, x[unproven], y[unproven], phi[unproven])
+        reason[unproven[changes]] = CellReason.TYPE2
+    reason[frame.degenerate | (type1 & ~proven)] = CellReason.TYPE1
+    reason[frame.limits] = CellReason.JOINT_LIMITS
+    reason[frame.unreachable] = CellReason.UNREACHABLE
+    return reason
+
+
+def determinant_sign_changes(design, x, y, phi) -> np.ndarray:
+    """(N,) True where det(dg/dp) has other signs at the cell's vertices than at its centre:
+    the cell then holds a Type 2 singularity (or a Type 1 one, flagged first), by continuity."""
+    centre = [Interval.point(v.mid) for v in (x, y, phi)]
+    c_lo, c_hi, _, _, _ = gradient_enclosure(design, *centre, joints=False)
+    det_centre = det3(0.5 * (c_lo + c_hi))
+    changes = np.zeros(det_centre.shape, dtype=bool)
+    for vx in (x.lo, x.hi):
+        for vy in (y.lo, y.hi):
+            for vphi in (phi.lo, phi.hi):
+                vertex = [Interval.point(v) for v in (vx, vy, vphi)]
+                g_lo, g_hi, _, _, _ = gradient_enclosure(design, *vertex, joints=False)
+                changes |= det3(0.5 * (g_lo + g_hi)) * det_centre < 0.0
+    return changes

@@ -103,10 +103,7 @@ def _halve(search, items, anchors, failed, index):
     child_cells = np.concatenate(child_cells)
     child_lo, child_hi = np.concatenate(child_lo), np.concatenate(child_hi)
     parent = np.concatenate(parent)
-    # the closure form only: here a refused half only makes its parent stay, so the reasons
-    # the inverse form gives (Type 1, limits) are not needed, and on the items the closure
-    # form refused it proved none (0 of 139,091 on paper-3rpr's disk x 0-10 deg)
-    bounds = item_bounds(design, child_cells, child_lo, child_hi, forms=("closure",))
+    bounds = item_bounds(design, child_cells, child_lo, child_hi)
     search.evaluated += len(parent)
     # the child's solution (in its enclosure) is the anchor's, unique in the anchor's box
     inside = (
