@@ -35,6 +35,7 @@ import numpy as np
 from ..accuracy import Status, local_max_errors
 from ..accuracy.cell_bounds import CellReason, item_bounds
 from ..accuracy.design import RobotDesign
+from ..accuracy.methods import select_backend
 from ..accuracy.workspace import Workspace
 from .cell_sets import (
     ITEM_SHAPES,
@@ -75,11 +76,12 @@ CERTIFICATION_SHARE = 0.6
 CHUNK_LEAVES = 400_000
 #: Poses per batch of cell centres (the largest corner values of each error) that get the
 #: exact method for L.
-EXACT_CANDIDATES = 64
+EXACT_CANDIDATES = 16
 #: ... and only those whose corner value is within this share of L so far: a centre further
 #: below would raise L only where its edges beat its corners by more than that. L is attained
-#: whatever is chosen, so this only decides where the exact method is spent (its edge maxima
-#: cost about 300x the corners per pose on the 3-RPR, and were most of the refinement's L).
+#: whatever is chosen, so this only decides where the exact method is spent: its edge maxima
+#: cost ~1.5 ms per pose at the 3-RPR's rim, and at 256, then 64 per batch they took 20 %,
+#: then 7 % of a certification there.
 EXACT_MARGIN = 0.05
 
 
@@ -124,6 +126,9 @@ class _Search:
         self.started = time.monotonic()
         self.eps = np.asarray(design.eps, dtype=float)
         self.lever = max(design.platform_lever, 1e-3)
+        # many calls of a few thousand poses: the compiled backend, if any (the numpy one,
+        # which each call's size alone would choose, spent ~15 us per corner pose here)
+        self.backend = select_backend("auto").NAME
         lower, upper = region.bounds()
         self.side = float(max(upper - lower)) / START_CELLS
         self.min_side = self.side / 2**MAX_CELL_DEPTH
@@ -169,7 +174,7 @@ class _Search:
         points[:, 2] = np.clip(points[:, 2], self.phi_lo, self.phi_hi)
         # corners everywhere (a value attained at a corner is a lower bound); the exact method
         # (auto: edges where the paper's conditions ask) where the corners come near the top
-        corners = local_max_errors(self.design, points, method="corners")
+        corners = local_max_errors(self.design, points, method="corners", backend=self.backend)
         self._raise_from(corners, points)
         ok = corners.status == Status.OK
         chosen = set()
@@ -183,7 +188,8 @@ class _Search:
         if chosen:
             rows = np.array(sorted(chosen))
             self._raise_from(
-                local_max_errors(self.design, points[rows], method="auto"), points[rows]
+                local_max_errors(self.design, points[rows], method="auto", backend=self.backend),
+                points[rows],
             )
 
     def _raise_from(self, result, points: np.ndarray) -> None:
