@@ -58,6 +58,7 @@ from .regions import (
     clipped_areas,
     project_into_region,
     region_polygon,
+    trim_cells_to_region,
 )
 
 #: Octree levels of a cell's joint box in the certification (4: down to 1/16 per axis).
@@ -162,7 +163,7 @@ class _Search:
         )
         i, j, k = grid.reshape(-1, 3).T
         cells = np.stack([xs[i], xs[i + 1], ys[j], ys[j + 1], ps[k], ps[k + 1]], axis=1)
-        return cells[cells_meet_region(self.region, cells)]
+        return trim_cells_to_region(self.region, cells[cells_meet_region(self.region, cells)])
 
     def raise_lower_bounds(self, points: np.ndarray) -> None:
         """Raise L by local maxima at these nominal poses (N, 3), moved into the region: the
@@ -233,7 +234,7 @@ class _Search:
             # below failed on the whole cell, and half a cell asks for about as fine a box
             levels = np.tile(np.maximum(halted[failing & ~final] - 1, 0), 2)
             meets = cells_meet_region(self.region, children)
-            pending, levels = children[meets], levels[meets]
+            pending, levels = trim_cells_to_region(self.region, children[meets]), levels[meets]
             depth += 1
             self.report(
                 0.4 * min(depth / MAX_CELL_DEPTH, 1.0),

@@ -12,7 +12,7 @@ import numpy as np
 from ..accuracy.cell_bounds import item_bounds
 from .cell_sets import ITEM_SHAPES, cell_centres, cell_sizes, half_sizes, joint_images, split_cells
 from .certified_bound import CertifiedBound
-from .regions import cells_meet_region
+from .regions import cells_meet_region, trim_cells_to_region
 
 #: Cell halvings in the refinement beyond the smallest certified cell.
 REFINE_EXTRA_DEPTH = 8
@@ -103,6 +103,9 @@ def _halve(search, items, anchors, failed, index):
     child_cells = np.concatenate(child_cells)
     child_lo, child_hi = np.concatenate(child_lo), np.concatenate(child_hi)
     parent = np.concatenate(parent)
+    # children outside the region are dropped, not bounded; the others are trimmed to it
+    meets = cells_meet_region(search.region, child_cells)
+    child_cells = trim_cells_to_region(search.region, child_cells)
     bounds = item_bounds(design, child_cells, child_lo, child_hi)
     search.evaluated += len(parent)
     # the child's solution (in its enclosure) is the anchor's, unique in the anchor's box
@@ -111,8 +114,6 @@ def _halve(search, items, anchors, failed, index):
         <= anchor_box[parent]
     ).all(axis=1)
     valid = (bounds.reason == 0) & inside
-    # children outside the region are dropped, not bounded
-    meets = cells_meet_region(search.region, child_cells)
     # a parent is replaced only when all its children in the region are valid
     parent_ok = np.ones(len(items["pos"]), dtype=bool)
     np.logical_and.at(parent_ok, parent, valid | ~meets)

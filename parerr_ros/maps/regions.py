@@ -1,6 +1,7 @@
 """Regions of the platform centre as the certifier needs them: which cells (rectangles) meet a
-region, the area of a region inside a rectangle, and points moved into a region. Exact for the
-three workspace kinds (disk, rectangle, polygon); areas of a disk by its circumscribed 720-gon.
+region, cells trimmed to the bounding box of their part in it, the area of a region inside a
+rectangle, and points moved into a region. Exact for the three workspace kinds (disk,
+rectangle, polygon); areas of a disk by its circumscribed 720-gon.
 """
 
 from __future__ import annotations
@@ -109,6 +110,47 @@ def cells_meet_region(region: Workspace, cells: np.ndarray) -> np.ndarray:
     for (ax, ay), (bx, by) in zip(starts, ends, strict=True):
         meets |= _segment_meets_box(ax, ay, bx, by, x_lo, x_hi, y_lo, y_hi)
     return meets
+
+
+def trim_cells_to_region(region: Workspace, cells: np.ndarray) -> np.ndarray:
+    """The cells (N, 6) with their (x, y) rectangles shrunk to a box that holds their part in
+    the region: for a disk, the exact bounding box of rectangle and disk, rounded outward; for a
+    rectangle, the intersection; for a polygon, the intersection with its bounding box. A bound
+    over the trimmed cell still covers every pose of the region the cell held, and fewer poses
+    beyond the region (at the 3-RPR's rim, 5 mm from its singular circle, those had the
+    largest upper bounds). Cells that do not meet the region are returned as they are."""
+    trimmed = np.array(cells, dtype=float, copy=True)
+    x_lo, x_hi, y_lo, y_hi = (trimmed[:, k] for k in range(4))
+    if isinstance(region, DiskWorkspace):
+        cx, cy, radius = float(region.center[0]), float(region.center[1]), float(region.radius)
+        # the rectangle's points in the disk have |x - cx| <= sqrt(R^2 - dy^2), dy the distance
+        # from cy to [y_lo, y_hi] (and the same in y); the radicand gets 16 ulps of R^2 for the
+        # rounding of R^2, dy^2 and their difference, so the box only grows (by < 1e-7 R)
+        slack = 16.0 * np.finfo(float).eps * radius * radius
+        dy = np.maximum(np.maximum(y_lo - cy, cy - y_hi), 0.0)
+        dx = np.maximum(np.maximum(x_lo - cx, cx - x_hi), 0.0)
+        with np.errstate(invalid="ignore"):
+            reach_x = np.nextafter(
+                np.sqrt(np.maximum(radius * radius - dy * dy, 0.0) + slack), np.inf
+            )
+            reach_y = np.nextafter(
+                np.sqrt(np.maximum(radius * radius - dx * dx, 0.0) + slack), np.inf
+            )
+        low = (np.nextafter(cx - reach_x, -np.inf), np.nextafter(cy - reach_y, -np.inf))
+        high = (np.nextafter(cx + reach_x, np.inf), np.nextafter(cy + reach_y, np.inf))
+    else:
+        lower, upper = region.bounds()
+        low, high = (float(lower[0]), float(lower[1])), (float(upper[0]), float(upper[1]))
+    new = (
+        np.maximum(x_lo, low[0]),
+        np.minimum(x_hi, high[0]),
+        np.maximum(y_lo, low[1]),
+        np.minimum(y_hi, high[1]),
+    )
+    usable = (new[0] <= new[1]) & (new[2] <= new[3])
+    for k in range(4):
+        trimmed[:, k] = np.where(usable, new[k], trimmed[:, k])
+    return trimmed
 
 
 def _inside_polygon(vertices: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
