@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
@@ -343,3 +344,47 @@ def test_cli_json_exit_codes_and_outputs(tmp_path):
         timeout=60,
     )
     assert refused.returncode == 2 and "workspace" in refused.stderr
+
+
+def test_a_rim_cell_whose_leaves_need_larger_uniqueness_boxes_is_certified():
+    """A 1 mm cell at the 3-RPR's rim (6 mm from its singular circle): the whole joint box
+    fails Krawczyk's test, its 8 octants pass, but their smallest uniqueness boxes do not hold
+    each other's enclosures; the branch check's second try (larger boxes) certifies it. Its
+    items' bounds hold against the test's own kinematics at the cell's vertices x the joint
+    box's corners and at random points, and the enclosures contain those actual poses."""
+    from parerr_ros.maps import certify as certify_module
+
+    design = load_design("paper-3rpr")
+    eps = np.asarray(design.eps, dtype=float)
+    angle, radius, half = math.radians(-75.0), 0.2445, 0.957e-3 / 2
+    cx, cy = radius * math.cos(angle), radius * math.sin(angle)
+    phi = math.radians(7.81)
+    cell = np.array([[cx - half, cx + half, cy - half, cy + half, phi, phi + math.radians(0.312)]])
+    search = certify_module._Search(
+        design, design.workspace, (0.0, math.radians(10)), 0.01, 10_000_000, 120.0, None
+    )
+    status, _ = search._certify_level(
+        cell, np.zeros(1, dtype=int), parts := {name: [] for name in certify_module.ITEM_SHAPES}
+    )
+    assert status[0] == 0
+    items = {name: np.concatenate(values) for name, values in parts.items()}
+    assert len(items["pos"]) == 8  # the octants
+    rng = np.random.default_rng(11)
+    signs = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+    vertices = np.array(list(itertools.product(*[cell[0, 2 * k : 2 * k + 2] for k in range(3)])))
+    poses = np.vstack(
+        [
+            np.repeat(vertices, 8, axis=0),
+            cell[0, 0::2] + rng.random((192, 3)) * (cell[0, 1::2] - cell[0, 0::2]),
+        ]
+    )
+    dq = np.vstack([np.tile(signs * eps, (8, 1)), (2 * rng.random((192, 3)) - 1) * eps])
+    actual = support.solve_from_nominal(design, poses, dq)
+    error = actual - poses
+    for lo, hi, bound, centre, box in zip(
+        items["lo"], items["hi"], items["pos"], items["centre"], items["box"], strict=True
+    ):
+        inside = np.all((dq >= lo - 1e-18) & (dq <= hi + 1e-18), axis=1)
+        assert inside.any()
+        assert np.hypot(error[inside, 0], error[inside, 1]).max() <= bound
+        assert (np.abs(error[inside] - centre) <= box).all()

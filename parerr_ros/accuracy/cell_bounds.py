@@ -34,6 +34,8 @@ and gives this form the items it cannot prove.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .closure_bounds import closure_item_bounds
@@ -78,12 +80,15 @@ def item_bounds(
     dq_lo: np.ndarray,
     dq_hi: np.ndarray,
     forms: tuple[str, ...] | None = None,
+    least_box: np.ndarray | None = None,
 ) -> ItemBounds:
     """Certified bounds over items, ``cells`` (N, 6) as x_lo, x_hi, y_lo, y_hi, phi_lo,
     phi_hi [m, rad] and joint-error sub-boxes ``dq_lo``, ``dq_hi`` (N, 3) [rad or m]: each item
-    is tried in the ``forms`` in order, the closure form (:mod:`.closure_bounds`) and the
-    inverse-kinematics one (:func:`inverse_form_bounds`); an item keeps the first proof that
-    holds. Both prove the same statement, so their items mix in one certificate."""
+    is tried in the ``forms`` in order (default :data:`ITEM_FORMS`), among the closure form
+    (:mod:`.closure_bounds`) and the inverse-kinematics one (:func:`inverse_form_bounds`); an
+    item keeps the first proof that holds. Both prove the same statement, so their items can
+    mix in one certificate. ``least_box`` (N, 3): the smallest trial box of each item's
+    Krawczyk test (uniqueness is then proven in a box at least that large)."""
     count = cells.shape[0]
     nan3 = np.full((count, 3), np.nan)
     merged = ItemBounds(
@@ -97,6 +102,8 @@ def item_bounds(
         cell_limited=np.full(count, np.nan),
     )
     frame = ItemFrame.build(design, cells, dq_lo, dq_hi)
+    if least_box is not None:
+        frame = dataclasses.replace(frame, least_box=np.asarray(least_box, dtype=float))
     pending = np.arange(count)
     for form in ITEM_FORMS if forms is None else forms:
         if pending.size == 0:
@@ -196,7 +203,7 @@ def inverse_form_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
 
     pending = usable & ~(unreachable | degenerate | limits | slope_degenerate)
     pending &= np.isfinite(fixed).all(axis=1)
-    outcome = krawczyk_tries(fixed, pending, contraction_at)
+    outcome = krawczyk_tries(fixed, pending, contraction_at, frame.least_box)
     proven, box_radius, enclosure_radius = (
         outcome.proven,
         outcome.box_radius,

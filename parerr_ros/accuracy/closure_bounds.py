@@ -174,7 +174,7 @@ def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
         return magnitude, mode_kept
 
     pending = usable & ~(unreachable | degenerate | limits) & np.isfinite(fixed).all(axis=1)
-    outcome = krawczyk_tries(fixed, pending, contraction_at)
+    outcome = krawczyk_tries(fixed, pending, contraction_at, frame.least_box)
     proven = outcome.proven
     remainder = remainder_bound(
         (

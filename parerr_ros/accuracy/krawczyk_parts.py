@@ -138,6 +138,9 @@ class ItemFrame:
     unreachable: np.ndarray
     degenerate: np.ndarray
     limits: np.ndarray
+    #: (N, 3) or None: the smallest trial box D of Krawczyk's test (a caller that needs
+    #: uniqueness in a box at least that large, as the branch check does)
+    least_box: np.ndarray | None = None
 
     @classmethod
     def build(cls, design, cells: np.ndarray, dq_lo: np.ndarray, dq_hi: np.ndarray):
@@ -167,7 +170,7 @@ class ItemFrame:
         return ItemFrame(
             cell=tuple(v[index] for v in self.cell),
             **{
-                name: getattr(self, name)[index]
+                name: None if getattr(self, name) is None else getattr(self, name)[index]
                 for name in self.__dataclass_fields__
                 if name != "cell"
             },
@@ -210,14 +213,19 @@ class KrawczykOutcome:
     contraction: np.ndarray
 
 
-def krawczyk_tries(fixed: np.ndarray, pending: np.ndarray, contraction_at) -> KrawczykOutcome:
+def krawczyk_tries(
+    fixed: np.ndarray, pending: np.ndarray, contraction_at, least: np.ndarray | None = None
+) -> KrawczykOutcome:
     """Krawczyk's test K = fixed + M(D) D < D over the items ``pending`` (N,) with the trial
     boxes D = INFLATION fixed, each failed try inflating D by INFLATION (up to
     KRAWCZYK_TRIES). ``fixed`` (N, 3) is the part of K that does not depend on D;
     ``contraction_at(index, trial)`` gives M (n, 3, 3) over the items ``index`` with their
-    trial boxes (n, 3), and (n,) where the test may hold at all."""
+    trial boxes (n, 3), and (n,) where the test may hold at all. ``least`` (N, 3), if given,
+    is the smallest trial box (any box that passes proves uniqueness in it)."""
     count = len(fixed)
     trial = INFLATION * fixed + 1e-300
+    if least is not None:
+        trial = np.maximum(trial, np.where(np.isfinite(least), least, 0.0))
     pending = pending.copy()
     proven = np.zeros(count, dtype=bool)
     box_radius = np.full((count, 3), np.nan)

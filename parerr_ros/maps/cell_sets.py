@@ -115,18 +115,37 @@ def same_branch(lo, hi, centre, box, enclosure) -> bool:
         return False
     if len(lo) == 1:
         return True
-    # face-adjacent: touching along one axis, overlapping with positive length along the others
+    first, second = _adjacent_pairs(lo, hi)
+    gap = np.abs(centre[first] - centre[second])
+    forward = np.all(gap + enclosure[first] <= box[second], axis=1)
+    backward = np.all(gap + enclosure[second] <= box[first], axis=1)
+    return bool(np.all(forward | backward))
+
+
+def branch_needs(lo, hi, centre, enclosure) -> np.ndarray:
+    """(n, 3) the uniqueness box each of one cell's leaves (unit boxes lo, hi (n, 3); their
+    d*, K) needs for :func:`same_branch` to hold in both directions: at least
+    |d*_k - d*_j| + K_k over its face-adjacent leaves k, and |d*| where it touches dq = 0."""
+    need = np.zeros_like(centre)
+    touch_zero = np.all((lo <= 0.0) & (hi >= 0.0), axis=1)
+    need[touch_zero] = np.abs(centre[touch_zero])
+    first, second = _adjacent_pairs(lo, hi)
+    gap = np.abs(centre[first] - centre[second])
+    np.maximum.at(need, second, gap + enclosure[first])
+    np.maximum.at(need, first, gap + enclosure[second])
+    return need
+
+
+def _adjacent_pairs(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """The face-adjacent pairs (i < j) of boxes lo, hi (n, 3): touching along one axis,
+    overlapping with positive length along the others."""
     meets = (hi[:, None, :] == lo[None, :, :]) | (lo[:, None, :] == hi[None, :, :])
     overlaps = (lo[:, None, :] < hi[None, :, :]) & (lo[None, :, :] < hi[:, None, :])
     adjacent = np.zeros((len(lo), len(lo)), dtype=bool)
     for axis in range(3):
         others = [k for k in range(3) if k != axis]
         adjacent |= meets[..., axis] & overlaps[..., others[0]] & overlaps[..., others[1]]
-    first, second = np.nonzero(np.triu(adjacent, 1))
-    gap = np.abs(centre[first] - centre[second])
-    forward = np.all(gap + enclosure[first] <= box[second], axis=1)
-    backward = np.all(gap + enclosure[second] <= box[first], axis=1)
-    return bool(np.all(forward | backward))
+    return np.nonzero(np.triu(adjacent, 1))
 
 
 def cell_centres(cells: np.ndarray) -> np.ndarray:

@@ -39,6 +39,7 @@ from ..accuracy.methods import select_backend
 from ..accuracy.workspace import Workspace
 from .cell_sets import (
     ITEM_SHAPES,
+    branch_needs,
     cell_centres,
     cell_sizes,
     half_sizes,
@@ -73,6 +74,9 @@ BATCH = 40_000
 #: refinement's, so that a budget spent on a hard band still leaves a tight bound over the
 #: certified rest (the band is flagged).
 CERTIFICATION_SHARE = 0.6
+#: The branch check's second try asks each leaf for a uniqueness box this much larger than
+#: what its neighbours' enclosures need (their enclosures grow with the box).
+BRANCH_MARGIN = 1.25
 #: Starting joint leaves per run of cells in the certification (memory).
 CHUNK_LEAVES = 400_000
 #: Poses per batch of cell centres (the largest corner values of each error) that get the
@@ -343,6 +347,7 @@ class _Search:
         merged = {name: values[order] for name, values in merged.items()}
         starts = np.searchsorted(cell_of, done, side="left")
         ends = np.searchsorted(cell_of, done, side="right")
+        failed = []
         for cell, first, last in zip(done, starts, ends, strict=True):
             rows = slice(first, last)
             if not same_branch(
@@ -352,20 +357,84 @@ class _Search:
                 merged["box"][rows],
                 merged["enclosure"][rows],
             ):
+                failed.append((cell, first, last))
+                continue
+            self._take_cell(pending, cell, rows, lo_all, hi_all, merged, status, parts)
+        if failed:
+            self._retry_branches(pending, failed, lo_all, hi_all, merged, status, parts)
+
+    def _retry_branches(self, pending, failed, lo_all, hi_all, merged, status, parts) -> None:
+        """The cells whose leaves passed but not the branch check, once more with each leaf's
+        uniqueness box at least what its neighbours' enclosures need (Krawczyk's test passes
+        in a box the smallest passing one does not show): certified where the check then
+        holds, NOT_PROVEN elsewhere."""
+        needs = [
+            branch_needs(
+                lo_all[first:last],
+                hi_all[first:last],
+                merged["centre"][first:last],
+                merged["enclosure"][first:last],
+            )
+            for _, first, last in failed
+        ]
+        rows = np.concatenate([np.arange(first, last) for _, first, last in failed])
+        cell_rows = np.concatenate([np.full(last - first, cell) for cell, first, last in failed])
+        least = np.maximum(np.concatenate(needs) * BRANCH_MARGIN, merged["box"][rows])
+        bounds = item_bounds(
+            self.design,
+            pending[cell_rows],
+            lo_all[rows] * self.eps,
+            hi_all[rows] * self.eps,
+            least_box=least,
+        )
+        self.evaluated += len(rows)
+        retried = {
+            "position": bounds.position,
+            "orientation": bounds.orientation,
+            "centre": bounds.centre_error,
+            "box": bounds.box_radius,
+            "enclosure": bounds.enclosure_radius,
+        }
+        start = 0
+        for cell, first, last in failed:
+            part = slice(start, start + last - first)
+            start += last - first
+            again = {name: values[part] for name, values in retried.items()}
+            if (bounds.reason[part] != 0).any() or not same_branch(
+                lo_all[first:last],
+                hi_all[first:last],
+                again["centre"],
+                again["box"],
+                again["enclosure"],
+            ):
                 status[cell] = CellReason.NOT_PROVEN
                 continue
-            status[cell] = 0
-            self.certified_cells += 1
-            parts["cells"].append(np.repeat(pending[cell][None], last - first, axis=0))
-            parts["lo"].append(lo_all[rows] * self.eps)
-            parts["hi"].append(hi_all[rows] * self.eps)
-            for name, key in (
-                ("pos", "position"),
-                ("ori", "orientation"),
-                ("centre", "centre"),
-                ("box", "box"),
-            ):
-                parts[name].append(merged[key][rows])
+            self._take_cell(
+                pending,
+                cell,
+                slice(0, last - first),
+                lo_all[first:last],
+                hi_all[first:last],
+                again,
+                status,
+                parts,
+            )
+
+    def _take_cell(self, pending, cell, rows, lo_all, hi_all, merged, status, parts) -> None:
+        """Certify ``cell``: its leaves ``rows`` (with their bounds ``merged``) into ``parts``."""
+        status[cell] = 0
+        self.certified_cells += 1
+        count = len(lo_all[rows])
+        parts["cells"].append(np.repeat(pending[cell][None], count, axis=0))
+        parts["lo"].append(lo_all[rows] * self.eps)
+        parts["hi"].append(hi_all[rows] * self.eps)
+        for name, key in (
+            ("pos", "position"),
+            ("ori", "orientation"),
+            ("centre", "centre"),
+            ("box", "box"),
+        ):
+            parts[name].append(merged[key][rows])
 
     # --------------------------------------------------------------------------- answer
 
