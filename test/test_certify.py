@@ -388,3 +388,34 @@ def test_a_rim_cell_whose_leaves_need_larger_uniqueness_boxes_is_certified():
         assert inside.any()
         assert np.hypot(error[inside, 0], error[inside, 1]).max() <= bound
         assert (np.abs(error[inside] - centre) <= box).all()
+
+
+def test_cells_the_budget_stopped_are_taken_up_again_once_the_gap_is_reached(monkeypatch):
+    """With the certification's share of the budget spent at once, every cell is first
+    flagged by the budget; once the refinement has nothing left to do, those cells are
+    certified after all (the resume, up to RESUME_SHARE), and the answer holds against the
+    independent sampling."""
+    from parerr_ros.maps import certify as certify_module
+
+    design = load_design("paper-3rpr")
+    region = DiskWorkspace(np.array([0.12, 0.08]), 0.01)
+    phi_range = (0.0, math.radians(2))
+    calls = []
+    original = certify_module._Search.certification
+
+    def recorded(self, cells, share=None):
+        result = original(self, cells, share)
+        calls.append(self.share)
+        return result
+
+    monkeypatch.setattr(certify_module, "CERTIFICATION_SHARE", 0.0)
+    monkeypatch.setattr(certify_module._Search, "certification", recorded)
+    bound = certify(design, region, phi_range, gap=GAP, max_seconds=120)
+    assert calls[0] == 0.0 and certify_module.RESUME_SHARE in calls[1:]
+    assert bound.flagged_cells == 0 and bound.certified_cells > 0
+    assert bound.position_gap <= GAP and bound.orientation_gap <= GAP
+    poses, position, orientation = _sampled_errors(
+        design, region, phi_range, 200, np.random.default_rng(5)
+    )
+    assert position.max() <= bound.position_upper
+    assert orientation.max() <= bound.orientation_upper

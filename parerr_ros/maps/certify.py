@@ -22,6 +22,8 @@ errors.
 2. Refinement. Items whose upper bound exceeds (1 + gap) L are halved (the cell or the joint
    sub-box, whichever is larger in pose space) until the relative gap (U - L) / L is reached,
    or the budget of items or time is spent.
+3. Resume. Cells that step 1's share of the budget stopped are certified again if step 2 left
+   time, and their items refined.
 """
 
 from __future__ import annotations
@@ -74,6 +76,9 @@ BATCH = 40_000
 #: refinement's, so that a budget spent on a hard band still leaves a tight bound over the
 #: certified rest (the band is flagged).
 CERTIFICATION_SHARE = 0.6
+#: Cells the certification's share stopped are taken up again, after the refinement reached
+#: the gap, up to this share of the budget (the rest is for refining their items).
+RESUME_SHARE = 0.9
 #: The branch check's second try asks each leaf for a uniqueness box this much larger than
 #: what its neighbours' enclosures need (their enclosures grow with the box).
 BRANCH_MARGIN = 1.25
@@ -115,8 +120,18 @@ def certify(
     if not (math.isfinite(phi_lo) and math.isfinite(phi_hi) and phi_lo <= phi_hi):
         raise ValueError(f"orientation range must be finite with lo <= hi (got {phi_range!r})")
     search = _Search(design, region, (phi_lo, phi_hi), gap, max_items, max_seconds, progress)
-    items, flagged = search.certification(search.starting_cells())
+    items, flagged, stopped = search.certification(search.starting_cells())
     items, complete = refine(search, items)
+    # the cells the certification's share of the budget stopped: taken up again where the
+    # refinement left time (it stops at the gap, or at the whole budget), then refined in turn
+    while any(stopped) and not search.out_of_budget(RESUME_SHARE):
+        resumed = np.array([cell for (cell, _), stop in zip(flagged, stopped, strict=True) if stop])
+        flagged = [entry for entry, stop in zip(flagged, stopped, strict=True) if not stop]
+        more, more_flagged, more_stopped = search.certification(resumed, RESUME_SHARE)
+        items = {name: np.concatenate([items[name], more[name]]) for name in ITEM_SHAPES}
+        stopped = [False] * len(flagged) + more_stopped
+        flagged = flagged + more_flagged
+        items, complete = refine(search, items)
     return search.answer(items, flagged, complete)
 
 
@@ -129,6 +144,7 @@ class _Search:
         self.gap, self.max_items, self.max_seconds = gap, max_items, max_seconds
         self.progress = progress
         self.started = time.monotonic()
+        self.share = CERTIFICATION_SHARE  # of the budget the certification of cells may use
         self.eps = np.asarray(design.eps, dtype=float)
         self.lever = max(design.platform_lever, 1e-3)
         # many calls of a few thousand poses: the compiled backend, if any (the numpy one,
@@ -216,10 +232,16 @@ class _Search:
 
     # ------------------------------------------------------------------- 1. certification
 
-    def certification(self, cells: np.ndarray) -> tuple[dict, list]:
+    def certification(
+        self, cells: np.ndarray, share: float | None = None
+    ) -> tuple[dict, list, list]:
         """Certify the cells, halving the failing ones down to the smallest size, where they
-        are flagged: (the certified items by field, [(cell, reason code), ...])."""
+        are flagged, or until ``share`` of the time budget is spent: (the certified items by
+        field, [(cell, reason code), ...] flagged, [bool, ...] whether each was flagged by the
+        budget, not at the smallest size). ``share`` defaults to :data:`CERTIFICATION_SHARE`."""
+        self.share = CERTIFICATION_SHARE if share is None else share
         flagged: list = []
+        stopped: list = []
         parts: dict[str, list] = {name: [] for name in ITEM_SHAPES}
         pending = cells
         levels = np.zeros(len(cells), dtype=int)  # each cell's starting joint octree level
@@ -231,8 +253,9 @@ class _Search:
             status, halted = self._certify_in_chunks(pending, levels, parts)
             failing = status > 0
             small = cell_sizes(pending, self.lever) <= 2.0 * self.min_side * 1.000001
-            final = failing & (small | self.out_of_budget(CERTIFICATION_SHARE))
+            final = failing & (small | self.out_of_budget(self.share))
             flagged.extend(zip(pending[final], status[final].tolist(), strict=True))
+            stopped.extend((~small[final]).tolist())
             children = split_cells(pending[failing & ~final], self.lever)
             # a half starts one joint level coarser than where its cell gave up: the levels
             # below failed on the whole cell, and half a cell asks for about as fine a box
@@ -249,7 +272,7 @@ class _Search:
             name: np.concatenate(v) if v else np.empty((0,) + ITEM_SHAPES[name])
             for name, v in parts.items()
         }
-        return items, flagged
+        return items, flagged, stopped
 
     def _certify_in_chunks(self, pending: np.ndarray, levels: np.ndarray, parts: dict):
         """:meth:`_certify_level` over runs of cells of at most :data:`CHUNK_LEAVES` starting
@@ -284,12 +307,12 @@ class _Search:
         halted = np.minimum(levels, MAX_JOINT_LEVEL)
         proven_leaves: list[tuple] = []
         for _ in range(MAX_JOINT_LEVEL + 1):
-            if not leaf_cell.size or self.out_of_budget(CERTIFICATION_SHARE):
+            if not leaf_cell.size or self.out_of_budget(self.share):
                 break
             reason = np.empty(leaf_cell.size, dtype=np.int8)
             results = []
             for start in range(0, leaf_cell.size, BATCH):
-                if self.out_of_budget(CERTIFICATION_SHARE):
+                if self.out_of_budget(self.share):
                     reason[start:] = CellReason.NOT_PROVEN  # not evaluated: not proven
                     break
                 part = slice(start, start + BATCH)
