@@ -419,3 +419,45 @@ def test_cells_the_budget_stopped_are_taken_up_again_once_the_gap_is_reached(mon
     )
     assert position.max() <= bound.position_upper
     assert orientation.max() <= bound.orientation_upper
+
+
+def test_a_cell_whose_octants_fail_the_branch_check_is_certified_with_finer_leaves(
+    monkeypatch,
+):
+    """A 0.12 mm cell at the bottom of the 3-RPR's disk: its 8 joint octants pass Krawczyk's
+    test but not the branch check, even with larger boxes, at every cell size (halving it
+    only started over from one leaf, so cells like it were flagged at the smallest size);
+    with 64 leaves it passes. Without the finer split it is not certified; with it, its
+    items' bounds hold against the test's own kinematics."""
+    from parerr_ros.maps import certify as certify_module
+
+    design = load_design("paper-3rpr")
+    eps = np.asarray(design.eps, dtype=float)
+    cell = np.array([[-0.01758545, -0.01746582, -0.24426711, -0.24415758, 0.06408631, 0.06476808]])
+
+    def certified(branch_level):
+        monkeypatch.setattr(certify_module, "BRANCH_LEVEL", branch_level)
+        search = certify_module._Search(
+            design, design.workspace, (0.0, math.radians(10)), 0.01, 10_000_000, 120.0, None
+        )
+        parts = {name: [] for name in certify_module.ITEM_SHAPES}
+        status, _ = search._certify_level(cell, np.zeros(1, dtype=int), parts)
+        return status[0], parts
+
+    assert certified(1)[0] == CellReason.NOT_PROVEN  # 8 octants: the branch check fails
+    status, parts = certified(2)
+    assert status == 0
+    items = {name: np.concatenate(values) for name, values in parts.items()}
+    assert len(items["pos"]) == 64
+    rng = np.random.default_rng(13)
+    poses = cell[0, 0::2] + rng.random((640, 3)) * (cell[0, 1::2] - cell[0, 0::2])
+    dq = (2 * rng.random((640, 3)) - 1) * eps
+    dq[:8] = np.array(list(itertools.product((-1.0, 1.0), repeat=3))) * eps
+    error = support.solve_from_nominal(design, poses, dq) - poses
+    for lo, hi, bound, centre, box in zip(
+        items["lo"], items["hi"], items["pos"], items["centre"], items["box"], strict=True
+    ):
+        inside = np.all((dq >= lo) & (dq <= hi), axis=1)
+        if inside.any():
+            assert np.hypot(error[inside, 0], error[inside, 1]).max() <= bound
+            assert (np.abs(error[inside] - centre) <= box).all()

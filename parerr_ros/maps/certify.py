@@ -82,6 +82,10 @@ RESUME_SHARE = 0.9
 #: The branch check's second try asks each leaf for a uniqueness box this much larger than
 #: what its neighbours' enclosures need (their enclosures grow with the box).
 BRANCH_MARGIN = 1.25
+#: Where every leaf passes but the branch check does not, the joint box is split finer up to
+#: this octree level (64 leaves); further, the check's pairs (quadratic in the leaves) cost
+#: more than halving the cell.
+BRANCH_LEVEL = 2
 #: Starting joint leaves per run of cells in the certification (memory).
 CHUNK_LEAVES = 400_000
 #: Poses per batch of cell centres (the largest corner values of each error) that get the
@@ -305,6 +309,7 @@ class _Search:
         # joint leaves of every cell, in units of eps: each failing leaf is split in 8
         leaf_cell, leaf_lo, leaf_hi, leaf_level = uniform_leaves(levels)
         halted = np.minimum(levels, MAX_JOINT_LEVEL)
+        deepest = halted.copy()  # each cell's finest leaves so far
         proven_leaves: list[tuple] = []
         for _ in range(MAX_JOINT_LEVEL + 1):
             if not leaf_cell.size or self.out_of_budget(self.share):
@@ -352,10 +357,20 @@ class _Search:
                 leaf_cell[split], leaf_lo[split], leaf_hi[split]
             )
             leaf_level = np.tile(leaf_level[split] + 1, 8)
+            np.maximum.at(deepest, leaf_cell, leaf_level)
         status[np.isin(np.arange(len(pending)), leaf_cell) & (status < 0)] = CellReason.NOT_PROVEN
         done = np.flatnonzero(status < 0)  # every leaf proven: the branch check decides
         if done.size and proven_leaves:
             self._check_branches(pending, done, proven_leaves, status, parts)
+            # every leaf passed but the branch check did not: a finer uniform octree of the
+            # joint box (the neighbours' solutions come closer), not a halved cell, which
+            # would start over from the coarse level (at the 3-RPR's rim a 0.1 mm cell fails
+            # the check with 8 leaves at every size and passes with 64)
+            again = done[(status[done] == CellReason.NOT_PROVEN) & (deepest[done] < BRANCH_LEVEL)]
+            if again.size and not self.out_of_budget(self.share):
+                status[again], halted[again] = self._certify_level(
+                    pending[again], deepest[again] + 1, parts
+                )
         return np.where(status < 0, last_reason, status), halted
 
     def _check_branches(self, pending, done, proven_leaves, status, parts) -> None:
