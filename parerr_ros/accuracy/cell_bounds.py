@@ -27,9 +27,9 @@ cannot reach, or a Type 1 singularity may lie in E), the joint box may leave the
 or the test fails (a Type 2 singularity nearby, or the cell too large for the test).
 
 That is this module's own form, :func:`inverse_form_bounds`. :func:`item_bounds`, which the
-certifier calls, first tries the same statement in the closure form F(s, q) = 0
-(:mod:`.closure_bounds`), which contracts near a Type 2 singularity where this form cannot,
-and gives this form the items it cannot prove.
+certifier calls, proves the same statement in the closure form F(s, q) = 0
+(:mod:`.closure_bounds`) by default, which contracts near a Type 2 singularity where this form
+cannot; this form stays as a second method (``forms=``).
 """
 
 from __future__ import annotations
