@@ -138,7 +138,23 @@ def branch_needs(lo, hi, centre, enclosure) -> np.ndarray:
 
 def _adjacent_pairs(lo, hi) -> tuple[np.ndarray, np.ndarray]:
     """The face-adjacent pairs (i < j) of boxes lo, hi (n, 3): touching along one axis,
-    overlapping with positive length along the others."""
+    overlapping with positive length along the others. Cached by the boxes' bytes: most
+    cells' leaves are the same uniform octrees, whose pairs cost O(n^2) each time."""
+    key = (lo.shape, lo.tobytes(), hi.tobytes())
+    pairs = _PAIRS.get(key)
+    if pairs is None:
+        if len(_PAIRS) >= _PAIRS_KEPT:
+            _PAIRS.clear()
+        pairs = _PAIRS[key] = _pairs_of(lo, hi)
+    return pairs
+
+
+#: Pair lists kept by :func:`_adjacent_pairs` (the uniform octrees, and recent mixed ones).
+_PAIRS_KEPT = 256
+_PAIRS: dict = {}
+
+
+def _pairs_of(lo, hi) -> tuple[np.ndarray, np.ndarray]:
     meets = (hi[:, None, :] == lo[None, :, :]) | (lo[:, None, :] == hi[None, :, :])
     overlaps = (lo[:, None, :] < hi[None, :, :]) & (lo[None, :, :] < hi[:, None, :])
     adjacent = np.zeros((len(lo), len(lo)), dtype=bool)
