@@ -148,14 +148,19 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
         slow = service.call_async(
             ComputeErrorMap.Request(phi=0.0, resolution=0.0005, method="edges")
         )
-        wait_until(lambda: worker_pids(process.pid), what="the worker process")
-        # kill only once a worker computes the map (its CPU time grows), on any machine's load
-        idle = {pid: cpu_seconds(pid) for pid in worker_pids(process.pid)}
-        wait_until(
-            lambda: any(cpu_seconds(pid) > spent + 0.3 for pid, spent in idle.items()),
-            60,
-            "a worker computing the map",
-        )
+        # kill only once a worker computes the map (its CPU time grows), on any machine's load;
+        # the node's children (multiprocessing's resource tracker, its worker processes) start
+        # at different moments, so each one's CPU time is counted from when it is first seen
+        first_seen: dict[int, float] = {}
+
+        def a_worker_computes() -> bool:
+            for pid in worker_pids(process.pid):
+                spent = cpu_seconds(pid)
+                if spent > first_seen.setdefault(pid, spent) + 0.3:
+                    return True
+            return False
+
+        wait_until(a_worker_computes, 60, "a worker computing the map")
         for pid in worker_pids(process.pid):
             os.kill(pid, signal.SIGKILL)
         wait_until(slow.done, 120, "the killed map's reply")
