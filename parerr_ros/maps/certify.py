@@ -426,13 +426,7 @@ class _Search:
             least_box=least,
         )
         self.evaluated += len(rows)
-        retried = {
-            "position": bounds.position,
-            "orientation": bounds.orientation,
-            "centre": bounds.centre_error,
-            "box": bounds.box_radius,
-            "enclosure": bounds.enclosure_radius,
-        }
+        retried = select_leaves([bounds], slice(None))
         start = 0
         for cell, first, last in failed:
             part = slice(start, start + last - first)
