@@ -78,7 +78,6 @@ def run(args: list[str] | None = None) -> int:
     interrupts = _Interrupts()
     argv = sys.argv[1:] if args is None else args  # rcl reads args from its first item
     node = executor = None
-    spinning = False
     try:
         import rclpy
         from rclpy.executors import ExternalShutdownException
@@ -110,7 +109,7 @@ def run(args: list[str] | None = None) -> int:
             executor.add_node(node)
         if interrupts.pending:  # a KeyboardInterrupt swallowed on the way: not lost
             raise KeyboardInterrupt
-        spinning = interrupts.spinning = True
+        interrupts.spinning = True
         try:
             executor.spin()
         except ExternalShutdownException:  # SIGINT or SIGTERM (rclpy's handler) while spinning
@@ -120,7 +119,7 @@ def run(args: list[str] | None = None) -> int:
         # (rclpy's C-extension import wraps it in an ImportError)
         if not (isinstance(error, KeyboardInterrupt) or interrupts.pending):
             raise
-        if not spinning:
+        if not interrupts.spinning:
             _close(node)
             return interrupted_during_start_up()
     interrupts.pending = True  # from here on a SIGINT only waits for the clean-up
