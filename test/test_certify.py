@@ -352,22 +352,14 @@ def test_a_rim_cell_whose_leaves_need_larger_uniqueness_boxes_is_certified():
     each other's enclosures; the branch check's second try (larger boxes) certifies it. Its
     items' bounds hold against the test's own kinematics at the cell's vertices x the joint
     box's corners and at random points, and the enclosures contain those actual poses."""
-    from parerr_ros.maps import certify as certify_module
-
     design = load_design("paper-3rpr")
     eps = np.asarray(design.eps, dtype=float)
     angle, radius, half = math.radians(-75.0), 0.2445, 0.957e-3 / 2
     cx, cy = radius * math.cos(angle), radius * math.sin(angle)
     phi = math.radians(7.81)
     cell = np.array([[cx - half, cx + half, cy - half, cy + half, phi, phi + math.radians(0.312)]])
-    search = certify_module._Search(
-        design, design.workspace, (0.0, math.radians(10)), 0.01, 10_000_000, 120.0, None
-    )
-    status, _ = search._certify_level(
-        cell, np.zeros(1, dtype=int), parts := {name: [] for name in certify_module.ITEM_SHAPES}
-    )
-    assert status[0] == 0
-    items = {name: np.concatenate(values) for name, values in parts.items()}
+    status, items = _certify_one_cell(design, cell)
+    assert status == 0
     assert len(items["pos"]) == 8  # the octants
     rng = np.random.default_rng(11)
     signs = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
@@ -379,15 +371,8 @@ def test_a_rim_cell_whose_leaves_need_larger_uniqueness_boxes_is_certified():
         ]
     )
     dq = np.vstack([np.tile(signs * eps, (8, 1)), (2 * rng.random((192, 3)) - 1) * eps])
-    actual = support.solve_from_nominal(design, poses, dq)
-    error = actual - poses
-    for lo, hi, bound, centre, box in zip(
-        items["lo"], items["hi"], items["pos"], items["centre"], items["box"], strict=True
-    ):
-        inside = np.all((dq >= lo - 1e-18) & (dq <= hi + 1e-18), axis=1)
-        assert inside.any()
-        assert np.hypot(error[inside, 0], error[inside, 1]).max() <= bound
-        assert (np.abs(error[inside] - centre) <= box).all()
+    # the corners' dq equal the sub-boxes' ends up to their rounding (lo x eps): a 1e-18 slack
+    _assert_items_hold(design, items, poses, dq, every_leaf_sampled=True, slack=1e-18)
 
 
 def test_cells_the_budget_stopped_are_taken_up_again_once_the_gap_is_reached(monkeypatch):
@@ -435,29 +420,45 @@ def test_a_cell_whose_octants_fail_the_branch_check_is_certified_with_finer_leav
     eps = np.asarray(design.eps, dtype=float)
     cell = np.array([[-0.01758545, -0.01746582, -0.24426711, -0.24415758, 0.06408631, 0.06476808]])
 
-    def certified(branch_level):
-        monkeypatch.setattr(certify_module, "BRANCH_LEVEL", branch_level)
-        search = certify_module._Search(
-            design, design.workspace, (0.0, math.radians(10)), 0.01, 10_000_000, 120.0, None
-        )
-        parts = {name: [] for name in certify_module.ITEM_SHAPES}
-        status, _ = search._certify_level(cell, np.zeros(1, dtype=int), parts)
-        return status[0], parts
-
-    assert certified(1)[0] == CellReason.NOT_PROVEN  # 8 octants: the branch check fails
-    status, parts = certified(2)
+    monkeypatch.setattr(certify_module, "BRANCH_LEVEL", 1)
+    assert _certify_one_cell(design, cell)[0] == CellReason.NOT_PROVEN  # 8 octants fail
+    monkeypatch.setattr(certify_module, "BRANCH_LEVEL", 2)
+    status, items = _certify_one_cell(design, cell)
     assert status == 0
-    items = {name: np.concatenate(values) for name, values in parts.items()}
     assert len(items["pos"]) == 64
     rng = np.random.default_rng(13)
     poses = cell[0, 0::2] + rng.random((640, 3)) * (cell[0, 1::2] - cell[0, 0::2])
     dq = (2 * rng.random((640, 3)) - 1) * eps
     dq[:8] = np.array(list(itertools.product((-1.0, 1.0), repeat=3))) * eps
+    _assert_items_hold(design, items, poses, dq, every_leaf_sampled=False, slack=0.0)
+
+
+def _certify_one_cell(design, cell):
+    """The certification of one cell (1, 6) from one joint leaf, over the design's workspace
+    and 0-10 deg: (its status, its items by field)."""
+    from parerr_ros.maps import certify as certify_module
+
+    search = certify_module._Search(
+        design, design.workspace, (0.0, math.radians(10)), 0.01, 10_000_000, 120.0, None
+    )
+    parts = {name: [] for name in certify_module.ITEM_SHAPES}
+    status, _ = search._certify_level(cell, np.zeros(1, dtype=int), parts)
+    items = {name: np.concatenate(values) for name, values in parts.items() if values}
+    return status[0], items
+
+
+def _assert_items_hold(design, items, poses, dq, every_leaf_sampled, slack):
+    """Each item's bound holds, and its uniqueness box holds the actual poses, at the sampled
+    nominal poses and joint errors (poses (M, 3), dq (M, 3)) of its joint sub-box, solved by
+    the test's own kinematics; ``every_leaf_sampled``: each item holds at least one sample;
+    ``slack``: how far outside a sub-box a sample still counts as in it."""
     error = support.solve_from_nominal(design, poses, dq) - poses
     for lo, hi, bound, centre, box in zip(
         items["lo"], items["hi"], items["pos"], items["centre"], items["box"], strict=True
     ):
-        inside = np.all((dq >= lo) & (dq <= hi), axis=1)
+        inside = np.all((dq >= lo - slack) & (dq <= hi + slack), axis=1)
+        if every_leaf_sampled:
+            assert inside.any()
         if inside.any():
             assert np.hypot(error[inside, 0], error[inside, 1]).max() <= bound
             assert (np.abs(error[inside] - centre) <= box).all()
