@@ -245,7 +245,8 @@ def test_hessian_enclosures_contain_mpmath_values(which):
 def test_interval_primitives_contain_mpmath_values():
     rng = np.random.default_rng(11)
     lo = rng.uniform(-4.0, 4.0, 3000)
-    hi = lo + rng.choice([0.0, 1e-12, 1e-6, 0.1, 1.0], 3000)
+    lo[::5] = rng.uniform(-40.0, 40.0, 600)
+    hi = lo + rng.choice([0.0, 1e-12, 1e-6, 0.1, 1.0, 2.9, 3.5], 3000)
     box = Interval(lo, hi)
     for name, enclosure, reference in (
         ("sin", box.sin(), mpmath.sin),
@@ -259,10 +260,24 @@ def test_interval_primitives_contain_mpmath_values():
                     mpmath.mpf(float(a)) + t * (mpmath.mpf(float(b)) - mpmath.mpf(float(a)))
                 )
                 assert enclosure.lo[n] <= value <= enclosure.hi[n], name
+            # the extremes inside: cos at the multiples of pi, sin at the odd multiples of pi/2
+            if name != "sqrt":
+                offset = 0.0 if name == "cos" else 0.5
+                first = math.ceil(lo[n] / math.pi - offset - 1e-9)
+                for k in range(first, math.floor(hi[n] / math.pi - offset + 1e-9) + 1):
+                    extreme = (k + offset) * mpmath.pi
+                    if mpmath.mpf(float(a)) <= extreme <= mpmath.mpf(float(b)):
+                        value = reference(extreme)
+                        assert enclosure.lo[n] <= value <= enclosure.hi[n], (name, n, k)
+    nan = Interval(np.array([np.nan, 0.0]), np.array([0.0, np.nan]))
+    for name, enclosure in (("sin", nan.sin()), ("cos", nan.cos())):
+        assert np.isnan(enclosure.lo).all() and np.isnan(enclosure.hi).all(), name
+    keep = (np.abs(lo) <= 4.0) & (hi - lo <= 1.0)  # y > 0 below: boxes that exclude the origin
+    lo, hi = lo[keep], hi[keep]
     xs = Interval(lo, hi)
-    ys = Interval(lo[::-1] + 5.0, hi[::-1] + 5.0)  # y > 0: the boxes exclude the origin
+    ys = Interval(lo[::-1] + 5.0, hi[::-1] + 5.0)
     angle = arctan2(ys, xs)
-    for n in range(0, 3000, 7):
+    for n in range(0, len(lo), 5):
         for t in (0.0, 0.5, 1.0):
             xv = mpmath.mpf(float(lo[n])) + t * (
                 mpmath.mpf(float(hi[n])) - mpmath.mpf(float(lo[n]))

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .closure_enclosures import closure_derivatives, closure_enclosure
+from .closure_enclosures import closure_derivatives, closure_enclosure, point_closure
 from .design import RobotDesign
 from .interval_kinematics import gradient_enclosure
 from .intervals import Interval
@@ -58,17 +58,6 @@ CELL_SHARE = 0.2
 NEWTON_STEPS = 4
 
 
-def _point_a(design, poses, q):
-    """A (N, 3, 3) and B (N, 3) at float points (their interval midpoints)."""
-    enclosure = closure_enclosure(
-        design, *[Interval.point(poses[:, k]) for k in range(3)], Interval.point(q)
-    )
-    a_lo, a_hi = enclosure.a_bounds()
-    b_lo, b_hi = enclosure.b_bounds()
-    r_lo, r_hi = enclosure.residual_bounds()
-    return 0.5 * (a_lo + a_hi), 0.5 * (b_lo + b_hi), (r_lo, r_hi)
-
-
 def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
     """Closure-form bounds over the items of ``frame`` (:func:`.cell_bounds.item_bounds`), as
     an :class:`ItemBounds` (its reasons by :func:`.krawczyk_parts.refusal_reasons`)."""
@@ -86,14 +75,14 @@ def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
     # d*: F(p_c + d*, g(p_c) + dq_c) = 0 by Newton on the closure equations
     star = centre.copy()
     with np.errstate(all="ignore"):
-        a_mid, b_mid, _ = _point_a(design, centre, target_mid)
+        _, a_point, b_point = point_closure(design, centre, target_mid)
         star = centre - np.einsum(
-            "nij,nj->ni", _inverse(a_mid), b_mid * dq_centre
+            "nij,nj->ni", _inverse(a_point), b_point * dq_centre
         )  # first order: -A^-1 B dq
         for _ in range(NEWTON_STEPS):
-            a_mid, _, (r_lo, r_hi) = _point_a(design, star, target_mid)
-            star = star - np.einsum("nij,nj->ni", _inverse(a_mid), 0.5 * (r_lo + r_hi))
-        a_star, _, _ = _point_a(design, star, target_mid)
+            residual, a_point, _ = point_closure(design, star, target_mid)
+            star = star - np.einsum("nij,nj->ni", _inverse(a_point), residual)
+        _, a_star, _ = point_closure(design, star, target_mid)
         inverse = _inverse(a_star)
     centre_error = star - centre
     usable = np.isfinite(inverse).all(axis=(1, 2)) & np.isfinite(centre_error).all(axis=1)
@@ -103,7 +92,7 @@ def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
     moved = centre + centre_error
     # |I - Y A(e, q_e)| at e = p_c + d*, q_e = mid of g(p_c) + dq_c, enclosed
     e_lo, e_hi = closure_enclosure(
-        design, *[Interval.point(v) for v in moved.T], Interval.point(target_mid)
+        design, *[Interval.point(v) for v in moved.T], Interval.point(target_mid), residual=False
     ).a_bounds()
     at_centre = contraction_magnitude(inverse, e_lo, e_hi)
 
@@ -124,7 +113,7 @@ def closure_item_bounds(design: RobotDesign, frame: ItemFrame) -> ItemBounds:
         _down(np.minimum(q_cell.lo + dq_lo, target.lo)),
         _up(np.maximum(q_cell.hi + dq_hi, target.hi)),
     )
-    t_lo, t_hi = closure_enclosure(design, *shifted, joints_all).b_bounds()
+    t_lo, t_hi = closure_enclosure(design, *shifted, joints_all, residual=False).b_bounds()
     t_mid, t_rad = mid_radius(t_lo, t_hi)
     s_mid, s_rad = _slope(design, x, y, phi, centre_error, q_cell, dq_centre, g_lo, g_hi)
     g_interval = Interval(g_lo, g_hi)
@@ -254,11 +243,11 @@ def _contraction(design, inverse, grown, joints, at_centre, gradient, half, tria
 
     def image(lo, hi):  # |Y M| over M in [lo, hi] (N, i, j) -> (N, m, j), rounded up
         mid, rad = mid_radius(lo, hi)
-        return (
-            np.abs(inverse @ mid)
-            + inverse_abs @ rad
-            + ROUNDING_MARGIN * (inverse_abs @ np.abs(mid))
-        ) * (1.0 + ROUNDING_MARGIN)
+        # the margin on |Y| |mid| covers the rounding of Y mid; the last factor that of the
+        # sums, also of distributing |Y| over rad + margin |mid|
+        return (np.abs(inverse @ mid) + inverse_abs @ (rad + ROUNDING_MARGIN * np.abs(mid))) * (
+            1.0 + ROUNDING_MARGIN
+        )
 
     total = at_centre.copy()
     cell_part = np.zeros_like(at_centre)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .design import RobotDesign
-from .interval_jets import Jet
+from .interval_jets import Jet, derivative_side
 from .intervals import Interval
 
 
@@ -56,33 +56,52 @@ def _stack_rows(rows) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def leg_closure(leg, x, y, cos_phi, sin_phi, q):
+def _sin_cos(v):
+    """(sin v, cos v) of a float array, an Interval or a jet."""
+    if isinstance(v, np.ndarray):
+        return np.sin(v), np.cos(v)
+    if isinstance(v, Jet):
+        return v.sin_cos()
+    return v.sin(), v.cos()
+
+
+def _square(v):
+    return v * v if isinstance(v, np.ndarray) else v.square()
+
+
+def leg_closure(leg, x, y, cos_phi, sin_phi, q, residual: bool = True):
     """(f, its row of A (3 entries), df/dq) of one leg over boxes of s = (x, y, phi) (with
-    cos phi and sin phi enclosed) and of its joint value q: Intervals or jets of one shape."""
+    cos phi and sin phi enclosed) and of its joint value q: Intervals or jets of one shape, or
+    float arrays (the same formulas at points, unrounded). f is None unless ``residual``."""
     cx, cy = leg.platform
     lever_x = cos_phi * cx - sin_phi * cy
     lever_y = sin_phi * cx + cos_phi * cy
     dx = x + lever_x - leg.base[0]
     dy = y + lever_y - leg.base[1]
+    value = None
     if leg.kind == ("RPR", 0):
-        sin_q, cos_q = q.sin(), q.cos()
-        value = dx * sin_q - dy * cos_q
+        sin_q, cos_q = _sin_cos(q)
+        if residual:
+            value = dx * sin_q - dy * cos_q
         grad_x, grad_y = sin_q, -cos_q
         grad_q = dx * cos_q + dy * sin_q
     elif leg.kind == ("RPR", 1):
-        value = 0.5 * (dx.square() + dy.square() - q.square())
+        if residual:
+            value = 0.5 * (_square(dx) + _square(dy) - _square(q))
         grad_x, grad_y, grad_q = dx, dy, -q
     elif leg.kind == ("PRR", 0):
         ux, uy = (float(v) for v in leg.guide)
         rx, ry = dx - q * ux, dy - q * uy
-        value = 0.5 * (rx.square() + ry.square() - float(leg.link_length) ** 2)
+        if residual:
+            value = 0.5 * (_square(rx) + _square(ry) - float(leg.link_length) ** 2)
         grad_x, grad_y = rx, ry
         grad_q = -(rx * ux + ry * uy)
     elif leg.kind == ("RRR", 0):
         l1 = float(leg.proximal_length)
-        sin_q, cos_q = q.sin(), q.cos()
+        sin_q, cos_q = _sin_cos(q)
         rx, ry = dx - l1 * cos_q, dy - l1 * sin_q
-        value = 0.5 * (rx.square() + ry.square() - float(leg.distal_length) ** 2)
+        if residual:
+            value = 0.5 * (_square(rx) + _square(ry) - float(leg.distal_length) ** 2)
         grad_x, grad_y = rx, ry
         grad_q = l1 * (rx * sin_q - ry * cos_q)
     else:
@@ -91,15 +110,36 @@ def leg_closure(leg, x, y, cos_phi, sin_phi, q):
     return value, (grad_x, grad_y, grad_phi), grad_q
 
 
+def point_closure(design: RobotDesign, poses: np.ndarray, q: np.ndarray):
+    """F (N, 3), A (N, 3, 3) and B's diagonal (N, 3) at the poses (N, 3) and joint values
+    (N, 3) in plain floating point (no enclosure: for Newton steps and preconditioners)."""
+    x, y, phi = poses.T
+    cos_phi, sin_phi = np.cos(phi), np.sin(phi)
+    terms = [leg_closure(leg, x, y, cos_phi, sin_phi, q[:, i]) for i, leg in enumerate(design.legs)]
+    residual = np.stack([t[0] for t in terms], axis=-1)
+    a = np.stack([np.stack(t[1], axis=-1) for t in terms], axis=-2)
+    b = np.stack([t[2] for t in terms], axis=-1)
+    return residual, a, b
+
+
 def closure_enclosure(
-    design: RobotDesign, x: Interval, y: Interval, phi: Interval, q: Interval
+    design: RobotDesign,
+    x: Interval,
+    y: Interval,
+    phi: Interval,
+    q: Interval,
+    residual: bool = True,
 ) -> ClosureEnclosure:
     """:class:`ClosureEnclosure` over the boxes ``x x y x phi`` (Intervals (N,)) of actual
-    poses and ``q`` (Interval (N, 3)) of joint values [rad or m]."""
+    poses and ``q`` (Interval (N, 3)) of joint values [rad or m]; its ``residual`` is None
+    unless asked for."""
     cos_phi, sin_phi = phi.cos(), phi.sin()
-    terms = [leg_closure(leg, x, y, cos_phi, sin_phi, q[:, i]) for i, leg in enumerate(design.legs)]
+    terms = [
+        leg_closure(leg, x, y, cos_phi, sin_phi, q[:, i], residual)
+        for i, leg in enumerate(design.legs)
+    ]
     return ClosureEnclosure(
-        residual=tuple(t[0] for t in terms),
+        residual=tuple(t[0] for t in terms) if residual else None,
         a_rows=tuple(t[1] for t in terms),
         b_diagonal=tuple(t[2] for t in terms),
     )
@@ -127,46 +167,42 @@ def closure_derivatives(
     """:class:`ClosureDerivatives` over the boxes ``x x y x phi`` (Intervals (N,)) and ``q``
     (Interval (N, 3)), by first-order jets in (x, y, phi, q_i) through :func:`leg_closure`."""
     pose = [Jet.variable(v, k, 4) for k, v in enumerate((x, y, phi))]
-    cos_phi, sin_phi = pose[2].cos(), pose[2].sin()
+    sin_phi, cos_phi = pose[2].sin_cos()
     rows, joints = [], []
     for i, leg in enumerate(design.legs):
         _, row, grad_q = leg_closure(
-            leg, pose[0], pose[1], cos_phi, sin_phi, Jet.variable(q[:, i], 3, 4)
+            leg,
+            pose[0],
+            pose[1],
+            cos_phi,
+            sin_phi,
+            Jet.variable(q[:, i], 3, 4),
+            residual=False,
         )
         rows.append(row)
         joints.append(grad_q)
     shape = np.shape(x.lo)
 
-    def side_of(interval, side):  # constant derivatives are scalars: give them the boxes' shape
-        return np.broadcast_to(getattr(interval, side), shape)
-
     out = []
     for side in ("lo", "hi"):
+
+        def of(derivative, side=side):
+            return derivative_side(derivative, side, shape)
+
         out.append(
             (
-                np.stack([np.stack([side_of(e.value, side) for e in r], -1) for r in rows], -2),
+                np.stack([np.stack([of(e.value) for e in r], -1) for r in rows], -2),
                 np.stack(
                     [
-                        np.stack(
-                            [
-                                np.stack([side_of(d, side) for d in e.derivatives[:3]], -1)
-                                for e in r
-                            ],
-                            -2,
-                        )
+                        np.stack([np.stack([of(d) for d in e.derivatives[:3]], -1) for e in r], -2)
                         for r in rows
                     ],
                     -3,
                 ),
-                np.stack(
-                    [np.stack([side_of(e.derivatives[3], side) for e in r], -1) for r in rows], -2
-                ),
-                np.stack([side_of(b.value, side) for b in joints], -1),
-                np.stack(
-                    [np.stack([side_of(d, side) for d in b.derivatives[:3]], -1) for b in joints],
-                    -2,
-                ),
-                np.stack([side_of(b.derivatives[3], side) for b in joints], -1),
+                np.stack([np.stack([of(e.derivatives[3]) for e in r], -1) for r in rows], -2),
+                np.stack([of(b.value) for b in joints], -1),
+                np.stack([np.stack([of(d) for d in b.derivatives[:3]], -1) for b in joints], -2),
+                np.stack([of(b.derivatives[3]) for b in joints], -1),
             )
         )
     lo, hi = out

@@ -24,19 +24,54 @@ from .intervals import arctan2 as interval_arctan2
 VARIABLES = 3
 
 
+#: The derivative of a variable with respect to itself. Multiplying by it is exact, so it is
+#: skipped; a derivative that is structurally zero (a variable's with respect to another, or a
+#: constant's) is None, which saves the operations on intervals of zeros.
+ONE = Interval.point(1.0)
+
+
+def _times(derivative, factor):
+    """derivative * factor, with None for zero and :data:`ONE` for one."""
+    if derivative is None:
+        return None
+    if derivative is ONE:
+        return factor if isinstance(factor, Interval) else Interval.point(factor)
+    return derivative * factor
+
+
+def _plus(first, second):
+    """first + second, with None for zero."""
+    if first is None:
+        return second
+    if second is None:
+        return first
+    return first + second
+
+
+def _negative(derivative):
+    return None if derivative is None else -derivative
+
+
+def derivative_side(derivative, side: str, shape) -> np.ndarray:
+    """``lo`` or ``hi`` of a jet's derivative as an array of ``shape`` (zeros for None)."""
+    if derivative is None:
+        return np.zeros(shape)
+    return np.broadcast_to(getattr(derivative, side), shape)
+
+
 @dataclass(frozen=True)
 class Jet:
-    """A value enclosure and the enclosures of its partial derivatives (x, y, phi)."""
+    """A value enclosure and the enclosures of its partial derivatives (x, y, phi); None for a
+    derivative that is exactly zero."""
 
     value: Interval
-    derivatives: tuple[Interval, ...]
+    derivatives: tuple
 
     @classmethod
     def variable(cls, value: Interval, index: int, count: int = VARIABLES) -> Jet:
         """The variable ``index`` of ``count`` over its box (by default the pose coordinates,
         0 x, 1 y, 2 phi)."""
-        zero, one = Interval.point(0.0), Interval.point(1.0)
-        return cls(value, tuple(one if k == index else zero for k in range(count)))
+        return cls(value, tuple(ONE if k == index else None for k in range(count)))
 
     @property
     def lo(self) -> np.ndarray:
@@ -56,14 +91,16 @@ class Jet:
         if isinstance(other, Jet):
             return Jet(
                 self.value + other.value,
-                tuple(a + b for a, b in zip(self.derivatives, other.derivatives, strict=True)),
+                tuple(
+                    _plus(a, b) for a, b in zip(self.derivatives, other.derivatives, strict=True)
+                ),
             )
         return Jet(self.value + other, self.derivatives)
 
     __radd__ = __add__
 
     def __neg__(self) -> Jet:
-        return Jet(-self.value, tuple(-a for a in self.derivatives))
+        return Jet(-self.value, tuple(_negative(a) for a in self.derivatives))
 
     def __sub__(self, other) -> Jet:
         return self + (-other)
@@ -76,11 +113,11 @@ class Jet:
             return Jet(
                 self.value * other.value,
                 tuple(
-                    a * other.value + self.value * b
+                    _plus(_times(a, other.value), _times(b, self.value))
                     for a, b in zip(self.derivatives, other.derivatives, strict=True)
                 ),
             )
-        return Jet(self.value * other, tuple(a * other for a in self.derivatives))
+        return Jet(self.value * other, tuple(_times(a, other) for a in self.derivatives))
 
     __rmul__ = __mul__
 
@@ -90,20 +127,23 @@ class Jet:
             return Jet(
                 quotient,
                 tuple(
-                    (a - quotient * b) / other.value
+                    _quotient(_plus(a, _negative(_times(b, quotient))), other.value)
                     for a, b in zip(self.derivatives, other.derivatives, strict=True)
                 ),
             )
-        return Jet(self.value / other, tuple(a / other for a in self.derivatives))
+        return Jet(self.value / other, tuple(_quotient(a, other) for a in self.derivatives))
 
     def __rtruediv__(self, other) -> Jet:
         # other / self, other constant: derivative -other self' / self^2
         quotient = other / self.value
-        return Jet(quotient, tuple(-(quotient * a) / self.value for a in self.derivatives))
+        return Jet(
+            quotient,
+            tuple(_quotient(_negative(_times(a, quotient)), self.value) for a in self.derivatives),
+        )
 
     def _chain(self, value: Interval, slope: Interval) -> Jet:
         """f(self) with f(self) in ``value`` and f'(self) in ``slope``."""
-        return Jet(value, tuple(slope * a for a in self.derivatives))
+        return Jet(value, tuple(_times(a, slope) for a in self.derivatives))
 
     def square(self) -> Jet:
         return self._chain(self.value.square(), 2.0 * self.value)
@@ -118,8 +158,18 @@ class Jet:
     def sin(self) -> Jet:
         return self._chain(self.value.sin(), self.value.cos())
 
+    def sin_cos(self) -> tuple[Jet, Jet]:
+        """(sin, cos) from one enclosure of each of sin and cos."""
+        sine, cosine = self.value.sin(), self.value.cos()
+        return self._chain(sine, cosine), self._chain(cosine, -sine)
+
     def arccos(self) -> Jet:
         return self._chain(self.value.arccos(), -1.0 / (1.0 - self.value.square()).sqrt())
+
+
+def _quotient(derivative, divisor):
+    """derivative / divisor, with None for zero."""
+    return None if derivative is None else derivative / divisor
 
 
 def arctan2(y, x):
@@ -134,7 +184,7 @@ def arctan2(y, x):
     return Jet(
         value,
         tuple(
-            (x.value * dy - y.value * dx) / norm
+            _quotient(_plus(_times(dy, x.value), _negative(_times(dx, y.value))), norm)
             for dy, dx in zip(y.derivatives, x.derivatives, strict=True)
         ),
     )
@@ -143,5 +193,4 @@ def arctan2(y, x):
 def _as_jet(value, count: int) -> Jet:
     if isinstance(value, Jet):
         return value
-    zero = Interval.point(0.0)
-    return Jet(value, (zero,) * count)
+    return Jet(value, (None,) * count)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .design import RobotDesign
-from .interval_jets import Jet, arctan2
+from .interval_jets import Jet, arctan2, derivative_side
 from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
@@ -127,8 +127,9 @@ def hessian_enclosure(design: RobotDesign, x: Interval, y: Interval, phi: Interv
     NaN entries where an enclosure cannot be made (a division by an interval holding 0). Also
     the jets' values, which are :func:`gradient_enclosure`'s dq/dp (lo, hi (N, 3, 3)) and its
     degenerate flags (N,), from the same operations: one pass gives both."""
+    shape = np.shape(x.lo)
     x, y, phi = (Jet.variable(v, k) for k, v in enumerate((x, y, phi)))
-    cos_phi, sin_phi = phi.cos(), phi.sin()
+    sin_phi, cos_phi = phi.sin_cos()
     legs = [leg_enclosure(leg, x, y, cos_phi, sin_phi, joints=False) for leg in design.legs]
     bounds = []
     for side in ("lo", "hi"):
@@ -141,7 +142,10 @@ def hessian_enclosure(design: RobotDesign, x: Interval, y: Interval, phi: Interv
                 [
                     np.stack(
                         [
-                            np.stack([getattr(d, side) for d in entry.derivatives], axis=-1)
+                            np.stack(
+                                [derivative_side(d, side, shape) for d in entry.derivatives],
+                                axis=-1,
+                            )
                             for entry in leg.gradient
                         ],
                         axis=-2,

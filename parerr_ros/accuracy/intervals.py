@@ -32,6 +32,8 @@ _TINY = np.nextafter(0.0, 1.0)
 _PI_HI = np.nextafter(np.pi, np.inf)  # > pi (np.pi is below the real pi)
 _HALF_PI_LO = np.nextafter(0.5 * np.pi, -np.inf)
 _HALF_PI_HI = np.nextafter(0.5 * np.pi, np.inf)
+_INVERSE_PI = 1.0 / np.pi
+_COS_MARGIN = (TRANSCENDENTAL_ULPS + 1) * np.finfo(float).eps
 
 
 #: Outward step of a correctly rounded result: 4 units of its last place relative (2^-51,
@@ -170,23 +172,28 @@ class Interval:
         return self.cos_shifted()
 
     def cos_shifted(self) -> Interval:
-        # cos has its maxima at 2k pi and minima at (2k + 1) pi; an extremum is taken as inside
-        # when it may lie inside: the 1e-12 turn of slack dominates the rounding of lo / 2 pi
-        # for |lo| < 1e3 rad, and including an extremum only widens the result.
+        # The extremes of cos are at the multiples of pi. Over an interval shorter than 3 rad,
+        # the only multiple that can lie inside is the one nearest to its middle, m pi: a
+        # maximum if m is even, a minimum if odd. It is taken as inside when it may lie inside:
+        # the 1e-12 of slack dominates the rounding of lo / pi for |lo| < 1e3 rad, and taking an
+        # extremum as inside only widens the result. The margin is TRANSCENDENTAL_ULPS ulps of
+        # the value for the routine's error, one more for the rounding of the margin's own
+        # subtraction or addition, and 1e-300 for values in the subnormal range.
         lo, hi = self.lo, self.hi
         value_lo, value_hi = np.cos(lo), np.cos(hi)
-        low, high = _widen_transcendental(
-            np.minimum(value_lo, value_hi), np.maximum(value_lo, value_hi)
-        )
-        turns_lo = lo / (2.0 * np.pi)
-        turns_hi = hi / (2.0 * np.pi)
-        has_max = np.floor(turns_hi + 1e-12) >= np.ceil(turns_lo - 1e-12)
-        has_min = np.floor(turns_hi - 0.5 + 1e-12) >= np.ceil(turns_lo - 0.5 - 1e-12)
-        wide = ~((hi - lo < 3.0) & (np.abs(lo) < 1e3) & (np.abs(hi) < 1e3))  # and NaN
-        high = np.where(has_max | wide, 1.0, np.minimum(high, 1.0))
-        low = np.where(has_min | wide, -1.0, np.maximum(low, -1.0))
-        nan = np.isnan(lo) | np.isnan(hi)
-        return Interval(np.where(nan, np.nan, low), np.where(nan, np.nan, high))
+        low = np.minimum(value_lo, value_hi)
+        high = np.maximum(value_lo, value_hi)
+        low = low - (np.abs(low) * _COS_MARGIN + _ABSOLUTE_STEP)
+        high = high + (np.abs(high) * _COS_MARGIN + _ABSOLUTE_STEP)
+        turns_lo, turns_hi = lo * _INVERSE_PI, hi * _INVERSE_PI
+        nearest = np.rint(0.5 * (turns_lo + turns_hi))
+        inside = (nearest >= turns_lo - 1e-12) & (nearest <= turns_hi + 1e-12)
+        even = np.rint(0.5 * nearest) == 0.5 * nearest
+        # NaN bounds compare False throughout, so they stay NaN through np.minimum/maximum
+        wide = (hi - lo >= 3.0) | (np.abs(nearest) >= 300.0)
+        high = np.where((inside & even) | wide, 1.0, np.minimum(high, 1.0))
+        low = np.where((inside & ~even) | wide, -1.0, np.maximum(low, -1.0))
+        return Interval(low, high)
 
     def arccos(self) -> Interval:
         """arccos (decreasing); NaN bounds where the interval leaves [-1, 1]."""

@@ -14,7 +14,7 @@ from .interval_kinematics import gradient_enclosure, limits_crossed
 from .intervals import Interval
 from .intervals import outward_down as _down
 from .intervals import outward_up as _up
-from .kinematics import det3
+from .kinematics import constraint_jacobians, det3, inverse_kinematics
 
 #: Relative margin on the floating-point sums after the interval enclosures: their error is
 #: below 4 ulp (1e-15), see docs/certified-bound.md.
@@ -292,15 +292,19 @@ def refusal_reasons(design, frame: ItemFrame, proven: np.ndarray, type1: np.ndar
 
 def determinant_sign_changes(design, x, y, phi) -> np.ndarray:
     """(N,) True where det(dg/dp) has other signs at the cell's vertices than at its centre:
-    the cell then holds a Type 2 singularity (or a Type 1 one, flagged first), by continuity."""
-    centre = [Interval.point(v.mid) for v in (x, y, phi)]
-    c_lo, c_hi, _, _, _ = gradient_enclosure(design, *centre, joints=False)
-    det_centre = det3(0.5 * (c_lo + c_hi))
-    changes = np.zeros(det_centre.shape, dtype=bool)
-    for vx in (x.lo, x.hi):
-        for vy in (y.lo, y.hi):
-            for vphi in (phi.lo, phi.hi):
-                vertex = [Interval.point(v) for v in (vx, vy, vphi)]
-                g_lo, g_hi, _, _, _ = gradient_enclosure(design, *vertex, joints=False)
-                changes |= det3(0.5 * (g_lo + g_hi)) * det_centre < 0.0
-    return changes
+    the cell then holds a Type 2 singularity (or a Type 1 one, flagged first), by continuity.
+    The signs are those of floating-point determinants (this names a refusal's reason; no bound
+    rests on it): dg/dp = -B^-1 A at each point's inverse kinematics."""
+    vertices = [
+        np.stack([vx, vy, vphi], axis=-1)
+        for vx in (x.lo, x.hi)
+        for vy in (y.lo, y.hi)
+        for vphi in (phi.lo, phi.hi)
+    ]
+    points = np.concatenate([np.stack([x.mid, y.mid, phi.mid], axis=-1), *vertices])
+    with np.errstate(all="ignore"):
+        _, a_matrix, b_diagonal = constraint_jacobians(
+            design, points, inverse_kinematics(design, points)
+        )
+        det = det3(-a_matrix / b_diagonal[:, :, None]).reshape(9, -1)
+    return (det[1:] * det[0] < 0.0).any(axis=0)
