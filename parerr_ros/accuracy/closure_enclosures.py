@@ -14,6 +14,7 @@ Every quantity is enclosed with outward rounding (:mod:`.intervals`); with jets
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -145,20 +146,64 @@ def closure_enclosure(
     )
 
 
-@dataclass(frozen=True)
 class ClosureDerivatives:
     """Enclosures over N boxes of s x q of A and B and of their first derivatives, each as
     (lo, hi) arrays: ``a`` (N, 3, 3); ``a_by_pose`` (N, 3, 3, 3), [n, i, j, k] = d A_ij / d s_k;
     ``a_by_joint`` (N, 3, 3), [n, i, j] = d A_ij / d q_i (row i depends on q_i only); ``b``
     (N, 3); ``b_by_pose`` (N, 3, 3), [n, i, k] = d B_i / d s_k; ``b_by_joint`` (N, 3),
-    d B_i / d q_i."""
+    d B_i / d q_i. Each is stacked from the jets when first read (callers read a few)."""
 
-    a: tuple
-    a_by_pose: tuple
-    a_by_joint: tuple
-    b: tuple
-    b_by_pose: tuple
-    b_by_joint: tuple
+    def __init__(self, rows: list, joints: list, shape: tuple) -> None:
+        self._rows, self._joints, self._shape = rows, joints, shape
+
+    def _bounds(self, arrange) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of ``arrange(of)``, ``of`` giving one side of a jet's part as an array."""
+        return tuple(
+            arrange(lambda part, side=side: derivative_side(part, side, self._shape))
+            for side in ("lo", "hi")
+        )
+
+    @cached_property
+    def a(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._bounds(
+            lambda of: np.stack([np.stack([of(e.value) for e in r], -1) for r in self._rows], -2)
+        )
+
+    @cached_property
+    def a_by_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._bounds(
+            lambda of: np.stack(
+                [
+                    np.stack([np.stack([of(d) for d in e.derivatives[:3]], -1) for e in r], -2)
+                    for r in self._rows
+                ],
+                -3,
+            )
+        )
+
+    @cached_property
+    def a_by_joint(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._bounds(
+            lambda of: np.stack(
+                [np.stack([of(e.derivatives[3]) for e in r], -1) for r in self._rows], -2
+            )
+        )
+
+    @cached_property
+    def b(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._bounds(lambda of: np.stack([of(b.value) for b in self._joints], -1))
+
+    @cached_property
+    def b_by_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._bounds(
+            lambda of: np.stack(
+                [np.stack([of(d) for d in b.derivatives[:3]], -1) for b in self._joints], -2
+            )
+        )
+
+    @cached_property
+    def b_by_joint(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._bounds(lambda of: np.stack([of(b.derivatives[3]) for b in self._joints], -1))
 
 
 def closure_derivatives(
@@ -181,29 +226,4 @@ def closure_derivatives(
         )
         rows.append(row)
         joints.append(grad_q)
-    shape = np.shape(x.lo)
-
-    out = []
-    for side in ("lo", "hi"):
-
-        def of(derivative, side=side):
-            return derivative_side(derivative, side, shape)
-
-        out.append(
-            (
-                np.stack([np.stack([of(e.value) for e in r], -1) for r in rows], -2),
-                np.stack(
-                    [
-                        np.stack([np.stack([of(d) for d in e.derivatives[:3]], -1) for e in r], -2)
-                        for r in rows
-                    ],
-                    -3,
-                ),
-                np.stack([np.stack([of(e.derivatives[3]) for e in r], -1) for r in rows], -2),
-                np.stack([of(b.value) for b in joints], -1),
-                np.stack([np.stack([of(d) for d in b.derivatives[:3]], -1) for b in joints], -2),
-                np.stack([of(b.derivatives[3]) for b in joints], -1),
-            )
-        )
-    lo, hi = out
-    return ClosureDerivatives(*((lo[k], hi[k]) for k in range(6)))
+    return ClosureDerivatives(rows, joints, np.shape(x.lo))
