@@ -33,6 +33,28 @@ def wait_until(predicate: Callable[[], object], timeout: float = TIMEOUT, what: 
         time.sleep(0.01)
 
 
+def call_answered(client, request, wait_done, per_try: float = 20.0, tries: int = 3):
+    """A service call's response, the request sent again when no reply came within
+    ``per_try`` seconds (``wait_done(future, seconds)`` says whether it came). A server in
+    another process can miss the first reply to a client created just before its call: it
+    sends before its middleware has matched the client's reply reader (seen with Fast DDS).
+    Only for idempotent calls (batches, refusals); one answered call proves the match, so
+    the next calls of that client need no retry."""
+    for _ in range(tries):
+        future = client.call_async(request)
+        if wait_done(future, per_try):
+            return future.result()
+    raise AssertionError(f"no reply to {tries} calls of {client.srv_name}")
+
+
+def done_within(future, seconds: float) -> bool:
+    """``wait_done`` for a client whose node an executor spins in another thread."""
+    deadline = time.monotonic() + seconds
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return future.done()
+
+
 def pose_stamped(x, y, phi, frame: str = "stage", stamp_ns: int = 0, quaternion=None):
     """A ``geometry_msgs/PoseStamped`` at (x [m], y [m]) rotated by phi [rad] about z.
 
@@ -139,10 +161,13 @@ class NodeClient:
             time.sleep(0.05)
         raise AssertionError("node not discovered")
 
-    def call(self, service_type, name: str, request, timeout: float = 180.0):
-        """One service call to the node process, its response."""
+    def call(self, service_type, name: str, request, timeout: float = 180.0, retry=False):
+        """One service call to the node process, its response (``retry``: see
+        :func:`call_answered`)."""
         service = self.node.create_client(service_type, name)
         assert service.wait_for_service(timeout_sec=30), f"no service {name}"
+        if retry:
+            return call_answered(service, request, done_within)
         future = service.call_async(request)
         wait_until(future.done, timeout, f"{name} reply")
         return future.result()

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import call_answered
 
 from parerr_ros.accuracy import SinglePoseEvaluator, Status
 from parerr_ros.ros.worker_jobs import batch_in_worker
@@ -86,6 +87,13 @@ def test_node_batch_reply_is_columnar_and_matches_single_poses(tmp_path, prr):
         node = rclpy.create_node("batch_columnar_test")
         client = node.create_client(ComputePoseErrors, "/parerr/compute_pose_errors")
         assert client.wait_for_service(timeout_sec=60)
+
+        def done(future, seconds):
+            rclpy.spin_until_future_complete(node, future, timeout_sec=seconds)
+            return future.done()
+
+        small = ComputePoseErrors.Request(x=[0.0], y=[0.0], phi=[0.0])
+        assert call_answered(client, small, done).success  # matched: see its doc
         request = ComputePoseErrors.Request(method="auto")
         request.x.frombytes(poses[:, 0].tobytes())
         request.y.frombytes(poses[:, 1].tobytes())

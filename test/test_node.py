@@ -3,6 +3,8 @@
 The node starts its worker process for the services: every test here is ``process``.
 """
 
+import concurrent.futures
+import logging
 import math
 import threading
 import time
@@ -13,7 +15,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Pose2D, PoseStamped
 from rclpy.parameter import Parameter
-from support import TIMEOUT, pose2d, pose_stamped, wait_until
+from support import TIMEOUT, call_answered, done_within, pose2d, pose_stamped, wait_until
 
 from parerr_msgs.msg import PoseError
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
@@ -21,6 +23,7 @@ from parerr_ros.accuracy import Status, load_design, local_max_errors
 from parerr_ros.maps import compute_error_map
 from parerr_ros.ros.node import AccuracyNode, create_executor
 from parerr_ros.ros.parameters import ConfigError
+from parerr_ros.ros.workers import await_worker
 
 pytestmark = pytest.mark.process
 
@@ -50,15 +53,18 @@ class Harness:
         wait_until(lambda: self.publisher.get_subscription_count() > 0)
         wait_until(lambda: self.node.pose_error_publisher.get_subscription_count() > 0)
 
-    def call(self, service_type, name, request):
+    def call(self, service_type, name, request, retry=False):
         client = self.tester.create_client(service_type, name)
         assert client.wait_for_service(timeout_sec=TIMEOUT)
+        if retry:  # the batch server is another process: see support.call_answered
+            return call_answered(client, request, done_within)
         future = client.call_async(request)
         wait_until(future.done, timeout=120.0)
         return future.result()
 
     def close(self):
         self.executor.shutdown(timeout_sec=2.0)
+        self.thread.join(timeout=30)  # the spin ended before its entities are destroyed
         self.node.close()
         self.node.destroy_node()
         self.tester.destroy_node()
@@ -272,7 +278,7 @@ def test_batch_service(harness, prr):
     request = ComputePoseErrors.Request(
         x=[0.0, 0.05, math.nan], y=[0.0, 0.01, 0.0], phi=[0.0, 0.1, 0.0]
     )
-    response = harness.call(ComputePoseErrors, "/parerr/compute_pose_errors", request)
+    response = harness.call(ComputePoseErrors, "/parerr/compute_pose_errors", request, retry=True)
     assert response.success, response.message
     assert list(response.status) == [Status.OK, Status.OK, Status.INVALID]
     assert list(response.detail_poses) == [2] and "NaN" in response.details[0]
@@ -284,7 +290,10 @@ def test_batch_service(harness, prr):
     )
     np.testing.assert_allclose(response.nominal_joints[3:6], expected.nominal_joints[0], rtol=1e-12)
     bad = harness.call(
-        ComputePoseErrors, "/parerr/compute_pose_errors", ComputePoseErrors.Request(x=[0.0])
+        ComputePoseErrors,
+        "/parerr/compute_pose_errors",
+        ComputePoseErrors.Request(x=[0.0]),
+        retry=True,
     )
     assert not bad.success and "same length" in bad.message
     assert len(bad.x) == 0 and len(bad.status) == 0  # a refused batch has no columns
@@ -411,3 +420,28 @@ def test_zstd_log_describes_itself_and_every_channel_decodes(tmp_path, prr):
         [str(parerr), "replay", "--verify", str(path)], capture_output=True, text=True, timeout=120
     )
     assert verified.returncode == 0, verified.stdout + verified.stderr
+
+
+def test_a_worker_call_cancelled_before_it_started_fails_its_awaiter_quietly(caplog):
+    """The worker's executor shut down with the call still queued (the node stopping): the
+    awaiting coroutine gets an error, and no callback traceback is printed."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("awaiter", context=context)
+    executor = create_executor(context=context)
+    executor.add_node(node)
+    try:
+        queued = concurrent.futures.Future()
+        task = executor.create_task(await_worker(executor, queued))
+        executor.spin_once(timeout_sec=0.1)
+        with caplog.at_level(logging.ERROR, logger="concurrent.futures"):
+            assert queued.cancel()
+            # the executor raises what its task raised
+            with pytest.raises(RuntimeError, match="stopped before the call started"):
+                executor.spin_until_future_complete(task, timeout_sec=10)
+        assert task.done() and isinstance(task.exception(), RuntimeError)
+        assert not [r for r in caplog.records if r.name == "concurrent.futures"]
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.shutdown(context=context)

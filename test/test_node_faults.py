@@ -17,7 +17,17 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile
 from rosbags.highlevel import AnyReader
-from support import NODE, NodeClient, stamped, start_node, stop, wait_until, write_params
+from support import (
+    NODE,
+    NodeClient,
+    call_answered,
+    done_within,
+    stamped,
+    start_node,
+    stop,
+    wait_until,
+    write_params,
+)
 
 from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
 from parerr_ros.accuracy import load_design, local_max_errors
@@ -142,6 +152,12 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
     process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3rpr"))
     try:
         client.wait_connected(process)
+        # the batch server process up and its worker warm first: its start-up CPU is not
+        # taken below for the map's worker computing
+        small = ComputePoseErrors.Request(x=[0.0], y=[0.0], phi=[0.0])
+        assert client.call(
+            ComputePoseErrors, "/parerr/compute_pose_errors", small, retry=True
+        ).success
         service = client.node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
         assert service.wait_for_service(timeout_sec=30)
         # a map of many seconds (edges at 0.5 mm; exhaustive maps this large are refused)
@@ -178,12 +194,61 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
     assert "worker process died" in stderr
 
 
+def _batch_server_pid(node_pid: int) -> int:
+    """The node's child that has children of its own: the batch server (its worker below it);
+    the node's other children (the workers, multiprocessing's resource tracker) have none."""
+    servers = [pid for pid in worker_pids(node_pid) if worker_pids(pid)]
+    assert len(servers) == 1, servers
+    return servers[0]
+
+
+def test_batches_are_served_by_a_process_that_is_replaced_when_it_dies(tmp_path, client):
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3prr"))
+    poses = ComputePoseErrors.Request(x=[0.0, 0.05], y=[0.0, 0.01], phi=[0.0, 0.1])
+    expected = local_max_errors(load_design("paper-3prr"), [[0.05, 0.01, 0.1]])
+    try:
+        client.wait_connected(process)
+        first = client.call(ComputePoseErrors, "/parerr/compute_pose_errors", poses, retry=True)
+        assert first.success and list(first.status) == [0, 0]
+        assert first.max_position_error[1] == pytest.approx(
+            expected.max_position_error[0], rel=1e-12
+        )
+        server = _batch_server_pid(process.pid)
+        os.kill(server, signal.SIGKILL)
+        wait_until(lambda: server not in worker_pids(process.pid), 30, "the server gone")
+
+        def a_new_server_answers() -> bool:  # per call: the dead server's reply never comes
+            service = client.node.create_client(ComputePoseErrors, "/parerr/compute_pose_errors")
+            try:
+                if not service.wait_for_service(timeout_sec=5):
+                    return False
+                future = service.call_async(poses)
+                deadline = time.monotonic() + 10
+                while not future.done() and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                return future.done() and future.result().success
+            finally:
+                client.node.destroy_client(service)
+
+        wait_until(a_new_server_answers, 90, "a batch answered by the new server")
+        assert _batch_server_pid(process.pid) != server
+        # the node itself answered poses all along
+        client.publisher.publish(stamped(7, (0.0, 0.0, 0.0)))
+        wait_until(lambda: 8 in client.received, 30, "a pose answered")  # stamped: index + 1
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+    assert "the batch server process ended" in stderr
+
+
 def test_poses_are_answered_while_a_batch_runs(tmp_path, client):
     process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3prr"))
     try:
         client.wait_connected(process)
         service = client.node.create_client(ComputePoseErrors, "/parerr/compute_pose_errors")
         assert service.wait_for_service(timeout_sec=30)
+        small = ComputePoseErrors.Request(x=[0.0], y=[0.0], phi=[0.0])
+        assert call_answered(service, small, done_within).success  # matched: see its doc
         n = 20_000
         request = ComputePoseErrors.Request(
             x=[0.01 * math.sin(k) for k in range(n)],
@@ -206,7 +271,7 @@ def test_poses_are_answered_while_a_batch_runs(tmp_path, client):
         too_big = ComputePoseErrors.Request()
         for column in (too_big.x, too_big.y, too_big.phi):
             column.frombytes(np.zeros(limit + 1).tobytes())
-        refused = client.call(ComputePoseErrors, "/parerr/compute_pose_errors", too_big)
+        refused = client.call(ComputePoseErrors, "/parerr/compute_pose_errors", too_big, retry=True)
         assert not refused.success and "split the batch" in refused.message
         assert f"{limit + 1} poses" in refused.message and len(refused.x) == 0
     finally:
@@ -330,6 +395,42 @@ def arming_executor(context=None):
 node.create_executor = arming_executor
 sys.exit(entry.run(["--ros-args", "--params-file", sys.argv[1]]))
 """
+
+
+INTERRUPT_INSIDE_THE_EXECUTOR = """
+import os, signal, sys
+import rclpy.executors
+from parerr_ros.ros import entry, node
+armed = []
+built = rclpy.executors.GuardCondition.__init__
+def interrupted_init(self, *args, **kwargs):  # Ctrl-C lands while the executor is built
+    if armed and armed.pop():
+        os.kill(os.getpid(), signal.SIGINT)
+    built(self, *args, **kwargs)
+rclpy.executors.GuardCondition.__init__ = interrupted_init
+made = node.create_executor
+def arming_executor(context=None):
+    armed.append(True)
+    return made(context)
+node.create_executor = arming_executor
+sys.exit(entry.run(["--ros-args", "--params-file", sys.argv[1]]))
+"""
+
+
+def test_ctrl_c_while_the_executor_is_built_is_clean(tmp_path):
+    """SIGINT inside the executor's constructor, the last step of start-up: rclpy's handler
+    shuts the context down, the constructor fails half-way, and the half-built executor's
+    ``__del__`` printed a traceback at exit. Now: exit 130, the one line, nothing else."""
+    params = write_params(tmp_path / "params.yaml", mcap_path=str(tmp_path / "built.mcap"))
+    done = subprocess.run(
+        [sys.executable, "-c", INTERRUPT_INSIDE_THE_EXECUTOR, str(params)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 130, done.stderr
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == "parerr_node: interrupted during start-up"
 
 
 def test_ctrl_c_inside_an_rclpy_constructor_while_spinning_is_clean(tmp_path):

@@ -12,7 +12,8 @@ pytest.importorskip("rclpy")
 
 from parerr_ros.accuracy import load_design  # noqa: E402
 from parerr_ros.accuracy.workspace import grid_shape  # noqa: E402
-from parerr_ros.ros import services  # noqa: E402
+from parerr_ros.ros import batch_server, services  # noqa: E402
+from parerr_ros.ros.worker_jobs import MAX_EXHAUSTIVE_POSES  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -27,25 +28,25 @@ def _map_request(phi=0.0, resolution=0.005):
 def test_an_exhaustive_map_beyond_the_limit_is_refused(settings):
     step = 0.005
     height, width = grid_shape(settings.design.workspace, step)
-    assert height * width > services.MAX_EXHAUSTIVE_POSES  # the default map is too large
+    assert height * width > MAX_EXHAUSTIVE_POSES  # the default map is too large
     problems = services.map_request_problems(_map_request(), settings, "exhaustive", step)
-    assert any("exhaustive" in p and str(services.MAX_EXHAUSTIVE_POSES) in p for p in problems)
+    assert any("exhaustive" in p and str(MAX_EXHAUSTIVE_POSES) in p for p in problems)
     assert services.map_request_problems(_map_request(), settings, "auto", step) == []
     coarse = 0.02  # few enough nodes
     assert (
         grid_shape(settings.design.workspace, coarse)[0]
         * grid_shape(settings.design.workspace, coarse)[1]
-        <= services.MAX_EXHAUSTIVE_POSES
+        <= MAX_EXHAUSTIVE_POSES
     )
     assert services.map_request_problems(_map_request(), settings, "exhaustive", coarse) == []
 
 
 def test_an_exhaustive_batch_beyond_the_limit_is_refused(settings):
-    many = services.MAX_EXHAUSTIVE_POSES + 1
+    many = MAX_EXHAUSTIVE_POSES + 1
     request = SimpleNamespace(x=[0.0] * many, y=[0.0] * many, phi=[0.0] * many)
-    problems = services.batch_request_problems(request, settings, "exhaustive")
+    problems = batch_server.batch_request_problems(request, settings, "exhaustive")
     assert any("exhaustive" in p for p in problems)
-    assert services.batch_request_problems(request, settings, "corners") == []
+    assert batch_server.batch_request_problems(request, settings, "corners") == []
 
 
 @pytest.mark.parametrize("phi", [1e308, float("nan"), float("inf")])

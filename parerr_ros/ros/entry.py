@@ -121,6 +121,7 @@ def run(args: list[str] | None = None) -> int:
             raise
         if not interrupts.spinning:
             _close(node)
+            _collect_half_built()
             return interrupted_during_start_up()
     interrupts.pending = True  # from here on a SIGINT only waits for the clean-up
     node.close()
@@ -128,6 +129,25 @@ def run(args: list[str] | None = None) -> int:
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
+
+
+def _collect_half_built() -> None:
+    """After an interrupted start-up: collect, now and silently, the rclpy objects whose
+    construction the Ctrl-C broke. rclpy's own SIGINT handler shuts its context down, so an
+    executor being built then fails half-way, and its ``__del__`` (and its guard condition's)
+    reads attributes its ``__init__`` never set: CPython printed that as "Exception ignored
+    ..." with a traceback at exit. Other unraisable errors are reported as before."""
+    report = sys.unraisablehook
+
+    def hook(unraisable) -> None:
+        module = getattr(unraisable.object, "__module__", None) or ""
+        if not (module.startswith("rclpy") and unraisable.exc_type is AttributeError):
+            report(unraisable)
+
+    sys.unraisablehook = hook
+    import gc
+
+    gc.collect()
 
 
 def _close(node) -> None:

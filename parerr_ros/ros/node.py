@@ -6,8 +6,11 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
   from the quaternion) or ``geometry_msgs/Pose2D``;
 - publishes ``~/pose_error`` (``parerr_msgs/PoseError``): exactly one per commanded pose, with a
   status for poses that are invalid, unreachable or near a singularity;
-- serves ``~/compute_error_map`` (``parerr_msgs/ComputeErrorMap``) and ``~/compute_pose_errors``
-  (``parerr_msgs/ComputePoseErrors``, a batch of poses), both computed in a worker process;
+- serves ``~/compute_error_map`` (``parerr_msgs/ComputeErrorMap``), computed in a worker
+  process;
+- has ``~/compute_pose_errors`` (``parerr_msgs/ComputePoseErrors``, a batch of poses) served by
+  a process of its own, the node ``<name>_batches`` (:mod:`.batch_server`): a large batch's
+  reply then never holds this process;
 - serves the action ``~/error_map`` (``parerr_msgs/action/ComputeErrorMap``): maps as goals
   with feedback and cancel, in a worker process of their own (:mod:`.map_action`);
 - with ``joint_state_topic`` set, subscribes it (``sensor_msgs/JointState``) and publishes
@@ -19,7 +22,8 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
   limits, ERROR for singular/unreachable/invalid poses.
 
 The node only wires its parts together: :class:`.PoseStream` (the hot path),
-:class:`.MapAndBatchServices` (the services and their worker), :class:`.LogSession` (the MCAP
+:class:`.MapServices` (the map service and its worker), :class:`.BatchServer` (the batch
+server process), :class:`.LogSession` (the MCAP
 log), :class:`.DiagnosticsState` (what ``/diagnostics`` says). Start-up, the executor's spin and
 Ctrl-C are :mod:`.entry`'s.
 
@@ -40,6 +44,7 @@ from sensor_msgs.msg import JointState
 from parerr_msgs.msg import PoseError
 
 from ..accuracy import SinglePoseEvaluator, builtin_robots
+from .batch_server import BatchServer
 from .diagnostics import DiagnosticsState
 from .joint_stream import JointStream
 from .log_session import LogSession
@@ -47,7 +52,7 @@ from .map_action import ErrorMapAction
 from .parameters import NODE_NAME, declare_parameters, read_settings
 from .path_check import PathCheckServer
 from .pose_stream import PoseStream
-from .services import MapAndBatchServices
+from .services import MapServices
 
 
 def create_executor(context=None) -> SingleThreadedExecutor:
@@ -82,7 +87,8 @@ class AccuracyNode(Node):
         self.pose_stream = PoseStream(self, settings, self.evaluator, self._diagnostics)
         self.pose_error_publisher = self.pose_stream.publisher
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.map_and_batch = services = MapAndBatchServices(self, settings, self.log_session)
+        self.map_services = services = MapServices(self, settings, self.log_session)
+        self.batch_server = BatchServer(self, settings)
         self.map_action = ErrorMapAction(
             self, settings, services.check_map, services.deliver_map, services.callback_group
         )
@@ -93,7 +99,7 @@ class AccuracyNode(Node):
             settings.edge_points,
             settings.position_error_limit,
             settings.orientation_error_limit,
-            self.map_and_batch.submit,
+            services.submit,
         )
         self.joint_stream = None
         if settings.joint_state_topic:
@@ -168,13 +174,19 @@ class AccuracyNode(Node):
     def close(self) -> None:
         """Stop the workers and finalize the MCAP log (idempotent; also after a start-up that
         stopped half-way)."""
+        # first: closing a ComputeWorker also stops every other child process of this one
+        # (see ComputeWorker.close), and the batch server must stop by itself, so that its
+        # own worker's queues are released (else the resource tracker warns at exit)
+        batch_server = getattr(self, "batch_server", None)
+        if batch_server is not None:
+            batch_server.close()
         path_check = getattr(self, "path_check", None)
         if path_check is not None:  # before the worker its goals use
             path_check.close()
         map_action = getattr(self, "map_action", None)
         if map_action is not None:
             map_action.close()
-        services = getattr(self, "map_and_batch", None)
+        services = getattr(self, "map_services", None)
         if services is not None:  # before the log: its reply thread logs the last maps
             services.close()
         log = getattr(self, "log_session", None)

@@ -1,33 +1,33 @@
-"""The node's two services: error maps and pose batches, both computed in the worker process.
+"""The node's map service, computed in the worker process.
 
-:class:`MapAndBatchServices` creates ``~/compute_error_map`` and ``~/compute_pose_errors``, the
-latched map topics and the :class:`~.workers.ComputeWorker`, and owns the back-pressure (at most
-:data:`MAX_WAITING_JOBS` requests wait for the worker; one more is refused with a message). Each
-service callback is a coroutine: it checks the request, hands the work to the worker and awaits
-it without holding the executor, so the pose stream goes on being answered meanwhile. What is
-heavy about a reply (the grids, the map images, the batch's columns) is built in the worker
-(:mod:`.worker_jobs`), as flat arrays the executor thread only copies; what is large about
-sending it (the response's conversion and serialization, the map topics, the logged
-``ErrorMap``) runs on a :class:`~.replies.ReplySender` thread, the response first. Map requests
-and their answers are logged (:class:`.LogSession`), the ``~/error_map`` action's too
-(:meth:`MapAndBatchServices.check_map` and :meth:`MapAndBatchServices.deliver_map` are what the
-node gives :class:`~.map_action.ErrorMapAction`, so both refuse, publish and log alike).
+:class:`MapServices` creates ``~/compute_error_map``, the latched map topics and the
+:class:`~.workers.ComputeWorker`, and owns the back-pressure (at most :data:`MAX_WAITING_JOBS`
+requests wait for the worker; one more is refused with a message). The service callback is a
+coroutine: it checks the request, hands the work to the worker and awaits it without holding the
+executor, so the pose stream goes on being answered meanwhile. What is heavy about a reply (the
+grids, the map images) is built in the worker (:mod:`.worker_jobs`), as flat arrays the executor
+thread only copies; what is large about sending it (the response's conversion and
+serialization, the map topics, the logged ``ErrorMap``) runs on a :class:`~.replies.ReplySender`
+thread, the response first. Map requests and their answers are logged (:class:`.LogSession`),
+the ``~/error_map`` action's too (:meth:`MapServices.check_map` and
+:meth:`MapServices.deliver_map` are what the node gives :class:`~.map_action.ErrorMapAction`,
+so both refuse, publish and log alike). The path check (:mod:`.path_check`) shares the worker
+(:meth:`MapServices.submit`). Pose batches are served by a process of their own
+(:mod:`.batch_server`).
 """
 
 from __future__ import annotations
 
 import array
 import math
-import time
 
-import numpy as np
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
-from parerr_msgs.srv import ComputeErrorMap, ComputePoseErrors
+from parerr_msgs.srv import ComputeErrorMap
 
 from ..accuracy import resolve_method
 from ..accuracy.workspace import grid_shape
@@ -36,35 +36,25 @@ from .log_session import LogSession
 from .parameters import NodeSettings
 from .replies import ReplySender, send_responses_from
 from .worker_jobs import (
+    MAX_EXHAUSTIVE_POSES,
     MapReply,
-    batch_in_worker,
     certify_gap_of,
     certify_gap_problems,
+    exhaustive_refusal,
     fill_certificate,
     map_in_worker,
     warm_up,
 )
-from .workers import BrokenProcessPool, ComputeWorker, await_worker
+from .workers import ComputeWorker, WorkerCalls
 
 #: A map request with more grid nodes than this is refused (memory and time).
 MAX_MAP_NODES = 4_000_000
 #: Finest map step accepted [m]; a finer one is refused (the grid would be absurd or empty).
 MIN_MAP_RESOLUTION = 1e-5
-#: Queue depth of both services: requests wait there only until the executor takes them.
+#: Queue depth of the service: requests wait there only until the executor takes them.
 SERVICE_QUEUE_DEPTH = 100
 #: Requests that may wait for (or run in) the worker; one more is refused with a message.
 MAX_WAITING_JOBS = 32
-#: A batch with more poses than this is refused (the limit ComputePoseErrors.srv states); its
-#: reply is columnar, built in the worker, so the executor thread only copies flat arrays.
-MAX_BATCH_POSES = 1_000_000
-#: Most poses of one ``exhaustive`` map or batch: the independent check runs at about 47 ms per
-#: pose on this project's 2-core machine, so this is about 1.5 min of the one worker (larger
-#: requests would hold it for hours; the map action can be cancelled, a service call cannot).
-MAX_EXHAUSTIVE_POSES = 2_000
-
-
-class WorkerBusyError(RuntimeError):
-    """Too many requests already wait for the worker."""
 
 
 def map_request_problems(request, settings, method: str, step: float) -> list[str]:
@@ -93,33 +83,7 @@ def map_request_problems(request, settings, method: str, step: float) -> list[st
         elif not (height > 1 and width > 1):
             problems.append(f"resolution {step} m is coarser than the workspace")
         elif method == "exhaustive" and height * width > MAX_EXHAUSTIVE_POSES:
-            problems.append(_exhaustive_refusal(height * width, "grid nodes"))
-    return problems
-
-
-def _exhaustive_refusal(count: int, what: str) -> str:
-    return (
-        f"method exhaustive on {count} {what}, more than {MAX_EXHAUSTIVE_POSES} (about "
-        f"47 ms each); use auto, or a coarser resolution / fewer poses"
-    )
-
-
-def batch_request_problems(request, settings, method: str) -> list[str]:
-    """Why a batch request is refused (empty when it is accepted)."""
-    problems = []
-    lengths = {len(request.x), len(request.y), len(request.phi)}
-    if len(lengths) != 1:
-        problems.append(f"x, y and phi must have the same length (got {sorted(lengths)})")
-    elif len(request.x) > MAX_BATCH_POSES:
-        problems.append(
-            f"{len(request.x)} poses in one call, more than {MAX_BATCH_POSES}; split the batch"
-        )
-    elif method == "exhaustive" and len(request.x) > MAX_EXHAUSTIVE_POSES:
-        problems.append(_exhaustive_refusal(len(request.x), "poses"))
-    try:
-        resolve_method(settings.design, method, settings.edge_points)
-    except ValueError as error:
-        problems.append(f"method: {error}")
+            problems.append(exhaustive_refusal(height * width, "grid nodes"))
     return problems
 
 
@@ -157,8 +121,8 @@ def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
     return messages
 
 
-class MapAndBatchServices:
-    """The map and batch services of ``node``, computed in one worker process.
+class MapServices:
+    """The map service of ``node`` and the map topics, computed in one worker process.
 
     Call :meth:`close` to stop the worker (the node's ``close`` does).
     """
@@ -173,20 +137,14 @@ class MapAndBatchServices:
         self.map_service_name = f"{node.get_fully_qualified_name()}/compute_error_map"
         # Reentrant: every request is taken at once and queued for the worker (or refused when
         # too many wait), so none waits unseen in the middleware's queue; the deeper service
-        # queue absorbs bursts until the executor takes them.
+        # queue absorbs bursts until the executor takes them. The map action and the path
+        # check use the group too.
         self.callback_group = group = ReentrantCallbackGroup()
         service_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH)
         self.map_service = node.create_service(
             ComputeErrorMap,
             "~/compute_error_map",
             self._on_map_request,
-            qos_profile=service_qos,
-            callback_group=group,
-        )
-        self.batch_service = node.create_service(
-            ComputePoseErrors,
-            "~/compute_pose_errors",
-            self._on_batch_request,
             qos_profile=service_qos,
             callback_group=group,
         )
@@ -209,14 +167,13 @@ class MapAndBatchServices:
         # The kernels compiled (or loaded) and matplotlib imported now, not by the first call:
         # a first map or batch is then as fast as the next ones.
         self._worker.submit(warm_up, settings.design, settings.edge_points)
+        self._in_worker = WorkerCalls(node, self._worker, MAX_WAITING_JOBS)
         self._map_calls = 0
-        self._waiting_jobs = 0
         # Responses, map topics and logged maps leave on this thread, each response before
         # what its map publishes and logs (_after_map_reply).
         self._sender = ReplySender(self._logger.error)
         self._after_reply: dict[int, tuple] = {}  # id(response) -> deliver_map arguments
         send_responses_from(self.map_service, self._sender, then=self._after_map_reply)
-        send_responses_from(self.batch_service, self._sender)
 
     def close(self) -> None:
         """Send the replies still queued, then stop the worker (a computation still running is
@@ -267,50 +224,6 @@ class MapAndBatchServices:
         """``function(*args)`` in this worker process, as a ``concurrent.futures.Future``: for
         the node's other parts that share the worker (the path check's chunks)."""
         return self._worker.submit(function, *args)
-
-    async def _in_worker(self, function, *args):
-        """``function(*args)`` computed in the worker, awaited without holding the executor.
-
-        Raises:
-            WorkerBusyError: too many requests already wait for the worker.
-            RuntimeError: the worker process died during the call (a new one is started).
-        """
-        if self._waiting_jobs >= MAX_WAITING_JOBS:
-            raise WorkerBusyError(
-                f"{self._waiting_jobs} requests already wait for the worker "
-                f"(at most {MAX_WAITING_JOBS}); try again later"
-            )
-        self._waiting_jobs += 1
-        try:
-            return await await_worker(self._node.executor, self._worker.submit(function, *args))
-        except BrokenProcessPool:
-            message = "the worker process died during the computation; a new one is started"
-            self._logger.error(message)
-            raise RuntimeError(message) from None
-        finally:
-            self._waiting_jobs -= 1
-
-    async def _on_batch_request(self, request, response):
-        settings = self._settings
-        method = request.method or settings.method
-        problems = batch_request_problems(request, settings, method)
-        if problems:
-            response.success, response.message = False, "; ".join(problems)
-            return response
-        started = time.perf_counter()
-        # The request's columns are array.array buffers: one copy into the (N, 3) poses.
-        poses = np.column_stack(
-            [np.frombuffer(request.x), np.frombuffer(request.y), np.frombuffer(request.phi)]
-        ).reshape(-1, 3)
-        try:
-            columns = await self._in_worker(
-                batch_in_worker, settings.design, poses, method, settings.edge_points
-            )
-        except Exception as error:  # noqa: BLE001 - a failed batch must not stop the node
-            response.success, response.message = False, f"batch refused or failed: {error}"
-            self._logger.error(response.message)
-            return response
-        return columns.fill(response, self._clock.now().to_msg(), time.perf_counter() - started)
 
     async def _on_map_request(self, request, response):
         self._map_calls += 1

@@ -42,6 +42,10 @@ DEFAULT_CERTIFY_GAP = 0.01
 #: Time budget of one certification [s]: past it the bound is returned as it stands (still an
 #: upper bound, with a wider gap; certify_status says so).
 CERTIFY_MAX_SECONDS = 120.0
+#: Most poses of one ``exhaustive`` map or batch: the independent check runs at about 47 ms per
+#: pose on this project's 2-core machine, so this is about 1.5 min of one worker (larger
+#: requests would hold it for hours; the map action can be cancelled, a service call cannot).
+MAX_EXHAUSTIVE_POSES = 2_000
 #: The response fields a certification fills, each NaN (certify_status "") when not asked.
 CERTIFY_FIELDS = (
     "certified_position_upper",
@@ -54,6 +58,14 @@ CERTIFY_FIELDS = (
 
 class MapCanceledError(Exception):
     """The node canceled this map job; raised between two chunks."""
+
+
+def exhaustive_refusal(count: int, what: str) -> str:
+    """Why an ``exhaustive`` request of ``count`` poses or nodes (``what``) is refused."""
+    return (
+        f"method exhaustive on {count} {what}, more than {MAX_EXHAUSTIVE_POSES} (about "
+        f"47 ms each); use auto, or a coarser resolution / fewer poses"
+    )
 
 
 def certify_gap_of(request) -> float | None:

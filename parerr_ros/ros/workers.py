@@ -25,9 +25,13 @@ from . import critical
 __all__ = [
     "BrokenProcessPool",
     "ComputeWorker",
+    "WorkerBusyError",
+    "WorkerCalls",
     "await_worker",
     "cancel_requested",
+    "leave_with_parent",
     "report_progress",
+    "sigint_blocked",
 ]
 
 #: How often the worker checks that the node is still alive [s].
@@ -44,6 +48,12 @@ def _init_worker(parent_pid: int, progress_queue=None, cancel_job=None) -> None:
     and keep the job channel, if any."""
     global _progress_queue, _cancel_job
     _progress_queue, _cancel_job = progress_queue, cancel_job
+    leave_with_parent(parent_pid)
+
+
+def leave_with_parent(parent_pid: int) -> None:
+    """In a child process: exit at once when ``parent_pid`` is no longer its parent (the node
+    was killed; SIGKILL gives it no chance to stop its children)."""
 
     def watch() -> None:
         while os.getppid() == parent_pid:
@@ -66,7 +76,7 @@ def cancel_requested(job_id: int) -> bool:
 
 
 @contextlib.contextmanager
-def _sigint_blocked():
+def sigint_blocked():
     """SIGINT blocked in this thread for the block (the worker is spawned from it).
 
     The child inherits the blocked mask through fork and exec, so a Ctrl-C at the terminal,
@@ -120,7 +130,7 @@ class ComputeWorker:
             initializer=_init_worker,
             initargs=(os.getpid(), self._progress_queue, self._cancel_job),
         )
-        with critical.section(), _sigint_blocked():
+        with critical.section(), sigint_blocked():
             self._executor.submit(int)  # spawns the process
 
     def submit(self, function: Callable, *args) -> Future:
@@ -202,6 +212,9 @@ async def await_worker(executor, concurrent_future):
     finished.add_done_callback(lambda _: None)
 
     def forward(done) -> None:
+        if done.cancelled():  # the worker was closed before the call started (shutdown)
+            finished.set_exception(RuntimeError("the worker stopped before the call started"))
+            return
         error = done.exception()
         if error is not None:
             finished.set_exception(error)
@@ -210,3 +223,40 @@ async def await_worker(executor, concurrent_future):
 
     concurrent_future.add_done_callback(forward)
     return await finished
+
+
+class WorkerBusyError(RuntimeError):
+    """Too many requests already wait for the worker."""
+
+
+class WorkerCalls:
+    """Calls into a :class:`ComputeWorker` from an rclpy node's coroutines, awaited without
+    holding its executor, at most ``max_waiting`` at a time (one more is refused)."""
+
+    def __init__(self, node, worker: ComputeWorker, max_waiting: int) -> None:
+        self._node = node
+        self._worker = worker
+        self._max_waiting = max_waiting
+        self._waiting = 0
+
+    async def __call__(self, function: Callable, *args):
+        """``function(*args)`` computed in the worker.
+
+        Raises:
+            WorkerBusyError: too many requests already wait for the worker.
+            RuntimeError: the worker process died during the call (a new one is started).
+        """
+        if self._waiting >= self._max_waiting:
+            raise WorkerBusyError(
+                f"{self._waiting} requests already wait for the worker "
+                f"(at most {self._max_waiting}); try again later"
+            )
+        self._waiting += 1
+        try:
+            return await await_worker(self._node.executor, self._worker.submit(function, *args))
+        except BrokenProcessPool:
+            message = "the worker process died during the computation; a new one is started"
+            self._node.get_logger().error(message)
+            raise RuntimeError(message) from None
+        finally:
+            self._waiting -= 1
