@@ -194,6 +194,52 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
     assert "worker process died" in stderr
 
 
+def test_ctrl_c_on_call_map_cancels_its_goal_without_a_traceback(tmp_path, client):
+    """``parerr call-map`` interrupted while its goal computes: exit 130, the goal canceled
+    (the next goal runs at once, not after the long one), no traceback. The Ctrl-C is raised
+    only between two spins, never inside one of rclpy's constructors."""
+    process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3rpr"))
+    parerr = [str(Path(sys.executable).parent / "parerr"), "call-map", "--phi", "0"]
+    try:
+        client.wait_connected(process)
+        # the map action's worker warm first: its start-up CPU is not the map computing
+        quick = subprocess.run([*parerr, "--resolution", "0.02"], capture_output=True, text=True)
+        assert quick.returncode == 0, quick.stderr
+        first_seen: dict[int, float] = {}
+
+        def a_worker_computes() -> bool:
+            for pid in worker_pids(process.pid):
+                spent = cpu_seconds(pid)
+                if spent > first_seen.setdefault(pid, spent) + 0.5:
+                    return True
+            return False
+
+        for pid in worker_pids(process.pid):  # the idle CPU of each, before the goal
+            first_seen[pid] = cpu_seconds(pid)
+        # edges at 0.5 mm: a goal of a minute or more
+        slow = subprocess.Popen(
+            [*parerr, "--resolution", "0.0005", "--method", "edges"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        wait_until(a_worker_computes, 60, "the goal computing")
+        slow.send_signal(signal.SIGINT)
+        _, stderr = slow.communicate(timeout=30)
+        assert slow.returncode == 130, stderr
+        assert "Traceback" not in stderr and "Exception ignored" not in stderr
+        assert "interrupted; map goal canceled" in stderr
+        started = time.monotonic()
+        after = subprocess.run(
+            [*parerr, "--resolution", "0.02"], capture_output=True, text=True, timeout=60
+        )
+        assert after.returncode == 0, after.stderr
+        assert time.monotonic() - started < 30  # not queued behind the canceled goal
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr
+
+
 def _batch_server_pid(node_pid: int) -> int:
     """The node's child that has children of its own: the batch server (its worker below it);
     the node's other children (the workers, multiprocessing's resource tracker) have none."""

@@ -81,7 +81,7 @@ def cmd_call_map(args, parser) -> int:
     from parerr_msgs.srv import ComputeErrorMap
 
     from ..ros.conversions import error_map_from_response
-    from .map_goal import GoalInterruptedError, run_map_goal
+    from .map_goal import CtrlC, GoalInterruptedError, run_map_goal, spin_until, wait_available
     from .output import (
         check_new_outputs,
         format_map_summary,
@@ -104,60 +104,67 @@ def cmd_call_map(args, parser) -> int:
     request.method = args.method
     request.certify = args.certify
     request.certify_gap = args.certify_gap
-    # No rclpy signal handlers: Ctrl-C raises KeyboardInterrupt with the context still up, so
-    # the goal can be canceled before exiting.
+    # No rclpy signal handlers: the context stays up after a Ctrl-C, so the goal can be
+    # canceled before exiting; the Ctrl-C is raised between two spins (map_goal's doc).
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     name = args.service or args.action
-    try:
-        node = rclpy.create_node("parerr_call_map")
-        if args.service:
-            client = node.create_client(ComputeErrorMap, args.service)
-            available = client.wait_for_service(timeout_sec=args.timeout)
-        else:
-            from rclpy.action import ActionClient
+    with CtrlC() as ctrl_c:
+        try:
+            node = rclpy.create_node("parerr_call_map")
+            if args.service:
+                client = node.create_client(ComputeErrorMap, args.service)
+                ready = client.wait_for_service
+            else:
+                from rclpy.action import ActionClient
 
-            from parerr_msgs.action import ComputeErrorMap as MapAction
+                from parerr_msgs.action import ComputeErrorMap as MapAction
 
-            available = ActionClient(node, MapAction, args.action).wait_for_server(args.timeout)
-        if not available:
-            print(
-                f"parerr: {'service' if args.service else 'action'} {name} not available after "
-                f"{args.timeout} s (is parerr_node running, same ROS_DOMAIN_ID?)",
-                file=sys.stderr,
+                ready = ActionClient(node, MapAction, args.action).wait_for_server
+            available = wait_available(
+                lambda seconds: ready(timeout_sec=seconds), args.timeout, ctrl_c
             )
-            return 1
-        if args.png and design is None:  # before the map is computed, not after
-            design = _node_design(node, name, args.timeout, load_design_warned)
-            if design is None:
-                return 2
-        if args.service:
-            future = client.call_async(request)
-            rclpy.spin_until_future_complete(node, future)
-            response = future.result()
-        else:
-            goal = MapAction.Goal(
-                phi=request.phi,
-                resolution=request.resolution,
-                method=request.method,
-                certify=request.certify,
-                certify_gap=request.certify_gap,
-            )
-            with ProgressBar("error map") as bar:
-                status, response = run_map_goal(node, args.action, goal, args.timeout, bar)
-            if response is None:
-                print(f"parerr: map goal rejected by {args.action}", file=sys.stderr)
+            if not available:
+                kind = "service" if args.service else "action"
+                print(
+                    f"parerr: {kind} {name} not available after {args.timeout} s (is "
+                    "parerr_node running, same ROS_DOMAIN_ID?)",
+                    file=sys.stderr,
+                )
                 return 1
-            if status == GoalStatus.STATUS_CANCELED:
-                print("parerr: map goal canceled by the node", file=sys.stderr)
-                return 1
-    except GoalInterruptedError as interrupted:
-        state = "canceled" if interrupted.canceled else "cancel not confirmed"
-        print(f"parerr: interrupted; map goal {state}", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        rclpy.try_shutdown()
+            if args.png and design is None:  # before the map is computed, not after
+                design = _node_design(node, name, args.timeout, load_design_warned, ctrl_c)
+                if design is None:
+                    return 2
+            if args.service:
+                future = client.call_async(request)
+                spin_until(node, future, None, ctrl_c)
+                response = future.result()
+            else:
+                goal = MapAction.Goal(
+                    phi=request.phi,
+                    resolution=request.resolution,
+                    method=request.method,
+                    certify=request.certify,
+                    certify_gap=request.certify_gap,
+                )
+                with ProgressBar("error map") as bar:
+                    status, response = run_map_goal(
+                        node, args.action, goal, args.timeout, bar, ctrl_c
+                    )
+                if response is None:
+                    print(f"parerr: map goal rejected by {args.action}", file=sys.stderr)
+                    return 1
+                if status == GoalStatus.STATUS_CANCELED:
+                    print("parerr: map goal canceled by the node", file=sys.stderr)
+                    return 1
+        except GoalInterruptedError as interrupted:
+            state = "canceled" if interrupted.canceled else "cancel not confirmed"
+            print(f"parerr: interrupted; map goal {state}", file=sys.stderr)
+            return 130
+        except KeyboardInterrupt:
+            return 130
+        finally:
+            rclpy.try_shutdown()
     if not response.success:
         print(f"parerr: map refused: {response.message}", file=sys.stderr)
         return 1
@@ -215,21 +222,24 @@ def _certified_text(certified: dict) -> str:
     )
 
 
-def _node_design(node, service: str, timeout: float, load):
+def _node_design(node, service: str, timeout: float, load, ctrl_c=None):
     """The design named by the ``robot`` parameter of the node that offers ``service``,
     loaded here; None (with one line on stderr saying to pass --robot) if it cannot be."""
     from rcl_interfaces.srv import GetParameters
 
     from ..accuracy import DesignError
+    from .map_goal import spin_until, wait_available
 
     owner = service.rsplit("/", 1)[0] or "/"
     client = node.create_client(GetParameters, f"{owner}/get_parameters")
     value = None
-    if client.wait_for_service(timeout_sec=timeout):
-        future = client.call_async(GetParameters.Request(names=["robot"]))
-        import rclpy
 
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    def ready(seconds):
+        return client.wait_for_service(timeout_sec=seconds)
+
+    if wait_available(ready, timeout, ctrl_c):
+        future = client.call_async(GetParameters.Request(names=["robot"]))
+        spin_until(node, future, timeout, ctrl_c)
         if future.done() and future.result() is not None and future.result().values:
             value = future.result().values[0].string_value or None
     if value is None:
