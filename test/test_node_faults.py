@@ -418,55 +418,53 @@ sys.exit(run())
 """
 
 
-INTERRUPT_INSIDE_A_FUTURE = """
+def interrupt_inside(constructor: str, arm_at_spin: bool) -> str:
+    """A script that runs parerr_node and sends itself SIGINT inside the next call of
+    ``constructor`` (dotted, e.g. ``rclpy.task.Future``) once armed: when the executor is
+    built (``arm_at_spin`` False) or when it starts spinning (True)."""
+    module = constructor.rsplit(".", 1)[0]
+    arm_now = "" if arm_at_spin else "    armed.append(True)\n"
+    arm_later = (
+        "    spin = executor.spin\n"
+        "    def armed_spin():\n"
+        "        armed.append(True)\n"
+        "        spin()\n"
+        "    executor.spin = armed_spin\n"
+        if arm_at_spin
+        else ""
+    )
+    return f"""
 import os, signal, sys
-import rclpy.task
+import {module}
 from parerr_ros.ros import entry, node
 armed = []
-built = rclpy.task.Future.__init__
-def interrupted_init(self, *args, **kwargs):  # Ctrl-C lands before the Future is built
+built = {constructor}.__init__
+def interrupted_init(self, *args, **kwargs):  # Ctrl-C lands in the constructor
     if armed and armed.pop():
         os.kill(os.getpid(), signal.SIGINT)
     built(self, *args, **kwargs)
-rclpy.task.Future.__init__ = interrupted_init
+{constructor}.__init__ = interrupted_init
 made = node.create_executor
 def arming_executor(context=None):
-    executor = made(context)
-    spin = executor.spin
-    def armed_spin():
-        armed.append(True)
-        spin()
-    executor.spin = armed_spin
-    return executor
+{arm_now}    executor = made(context)
+{arm_later}    return executor
 node.create_executor = arming_executor
 sys.exit(entry.run(["--ros-args", "--params-file", sys.argv[1]]))
 """
 
 
-INTERRUPT_INSIDE_THE_EXECUTOR = """
-import os, signal, sys
-import rclpy.executors
-from parerr_ros.ros import entry, node
-armed = []
-built = rclpy.executors.GuardCondition.__init__
-def interrupted_init(self, *args, **kwargs):  # Ctrl-C lands while the executor is built
-    if armed and armed.pop():
-        os.kill(os.getpid(), signal.SIGINT)
-    built(self, *args, **kwargs)
-rclpy.executors.GuardCondition.__init__ = interrupted_init
-made = node.create_executor
-def arming_executor(context=None):
-    armed.append(True)
-    return made(context)
-node.create_executor = arming_executor
-sys.exit(entry.run(["--ros-args", "--params-file", sys.argv[1]]))
-"""
+INTERRUPT_INSIDE_A_FUTURE = interrupt_inside("rclpy.task.Future", arm_at_spin=True)
+INTERRUPT_INSIDE_THE_EXECUTOR = interrupt_inside(
+    "rclpy.executors.GuardCondition", arm_at_spin=False
+)
 
 
 def test_ctrl_c_while_the_executor_is_built_is_clean(tmp_path):
-    """SIGINT inside the executor's constructor, the last step of start-up: rclpy's handler
-    shuts the context down, the constructor fails half-way, and the half-built executor's
-    ``__del__`` printed a traceback at exit. Now: exit 130, the one line, nothing else."""
+    """SIGINT inside the executor's constructor (its first guard condition), the last step
+    of start-up: exit 130, the one line, nothing else. (A half-built executor's ``__del__``
+    once printed a traceback after an interrupted start-up on Kilted; this window was a
+    suspect, but the old code passes here too: the test guards the window, it does not
+    reproduce that failure.)"""
     params = write_params(tmp_path / "params.yaml", mcap_path=str(tmp_path / "built.mcap"))
     done = subprocess.run(
         [sys.executable, "-c", INTERRUPT_INSIDE_THE_EXECUTOR, str(params)],
