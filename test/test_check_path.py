@@ -276,6 +276,15 @@ class ActionHarness:
             )
         self.tester = rclpy.create_node("path_tester", context=self.context)
         self.client = ActionClient(self.tester, CheckPath, "/parerr/check_path")
+        # rclpy's client drops a goal's feedback once its result is in, and the two come on
+        # separate channels: the goal's last feedback is read from the topic itself.
+        self.fractions_on_topic: dict[bytes, list[float]] = {}
+        self.tester.create_subscription(
+            CheckPath.Impl.FeedbackMessage,
+            "/parerr/check_path/_action/feedback",
+            self._record_feedback,
+            10,
+        )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.tester)
@@ -296,6 +305,19 @@ class ActionHarness:
         goal_handle = future.result()
         assert goal_handle.accepted
         return goal_handle, feedback
+
+    def _record_feedback(self, message) -> None:
+        fractions = self.fractions_on_topic.setdefault(bytes(message.goal_id.uuid), [])
+        fractions.append(message.feedback.fraction_done)
+
+    def wait_final_feedback(self, goal_handle) -> None:
+        """Return once the goal's feedback with fraction done 1 was published."""
+        uuid = bytes(goal_handle.goal_id.uuid)
+        wait_until(
+            lambda: 1.0 in self.fractions_on_topic.get(uuid, ()),
+            timeout=10.0,
+            what="the final feedback (fraction done 1)",
+        )
 
     def result(self, goal_handle, timeout=120.0):
         future = goal_handle.get_result_async()
@@ -372,8 +394,9 @@ def test_action_result_and_feedback(bare_action, prr):
     assert answer.status == GoalStatus.STATUS_SUCCEEDED
     check_result_against_core(answer.result, prr, waypoints, 0.001, 0.005, (11.5e-6, 0.0))
     assert answer.result.first_over_limit_sample > 0  # the limit is crossed along the path
-    fractions = [message.feedback.fraction_done for message in feedback]
-    assert fractions and fractions == sorted(fractions) and fractions[-1] == 1.0
+    bare_action.wait_final_feedback(goal_handle)
+    fractions = bare_action.fractions_on_topic[bytes(goal_handle.goal_id.uuid)]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
     assert len({f for f in fractions}) > 2  # it went through several chunks
     assert all(m.feedback.n_samples == answer.result.n_samples for m in feedback)
 
@@ -564,12 +587,7 @@ def test_action_on_the_node_while_the_pose_stream_is_answered(prr):
         answer = result_future.result()
         assert answer.status == GoalStatus.STATUS_SUCCEEDED, answer.result.message
         check_result_against_core(answer.result, prr, waypoints, 0.001, 0.005, (11.5e-6, 0.0))
-        # feedback and result come on separate channels: the last feedback may follow the result
-        wait_until(
-            lambda: feedback and feedback[-1].feedback.fraction_done == 1.0,
-            timeout=10.0,
-            what="the final feedback (fraction done 1)",
-        )
+        harness.wait_final_feedback(goal_handle)
         wait_until(lambda: len(answers) == sent, what="an answer to every pose sent")
 
         # Cancel a long goal on the node; the next goal runs at once.
@@ -599,10 +617,6 @@ def test_feedback_goes_on_while_a_chunk_is_computed(prr):
         assert answer.result.success, answer.result.message
         waiting = [m for m in feedback if m.feedback.samples_done == 0]
         assert len(waiting) >= 3, f"{len(feedback)} feedback messages"
-        wait_until(
-            lambda: feedback[-1].feedback.fraction_done == 1.0,
-            timeout=10.0,
-            what="the final feedback (fraction done 1)",
-        )
+        harness.wait_final_feedback(goal_handle)
     finally:
         harness.close()
