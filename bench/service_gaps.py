@@ -7,7 +7,8 @@ makes the large calls, each while the stream runs: a 20,000-pose and a 1,000,000
 ``~/compute_pose_errors`` batch and a 0.5 mm ``~/compute_error_map`` corners map (the issue's
 three cases), and the same map as a goal of the ``~/error_map`` action (what ``parerr
 call-map`` sends; its result is sent by rclpy's action server on the executor). For each call
-it prints the largest gap between consecutive answers while the call was in flight (an
+it prints the largest gap between consecutive answers from 50 ms before the call to 500 ms
+after its answer (what it leaves behind, its log and map topics, counts too; an
 undisturbed stream has gaps of 10 ms), the call's own time, and whether every gap is within
 ``--max-gap`` (default 50 ms, the issue's target). Beside it, the largest answer latency
 (receive time minus the send time the stream stamps in each pose, copied into its answer):
@@ -202,7 +203,13 @@ def main() -> int:
     ok = True
     worst: dict[str, list[float]] = {}
     for name, run, start, end, success in windows:
-        window = (answers >= start - 50_000_000) & (answers <= end + 50_000_000)
+        # The call's time, 50 ms before it and 500 ms after (what a call leaves behind once
+        # answered: its log, its map topics), widened to the last answer before and the first
+        # after, so that a stall longer than the window still measures as a gap.
+        first = np.searchsorted(answers, start - 50_000_000, side="left") - 1
+        last = np.searchsorted(answers, end + 500_000_000, side="right")
+        window = np.zeros(len(answers), dtype=bool)
+        window[max(first, 0) : last + 1] = True
         inside = answers[window]
         gap = float(np.diff(inside).max()) / 1e6 if len(inside) > 1 else math.inf
         latency = float(latencies[window].max()) / 1e6 if window.any() else math.inf

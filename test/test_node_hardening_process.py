@@ -46,31 +46,44 @@ def test_every_sigint_during_and_right_after_start_up_ends_cleanly(tmp_path):
     window = _start_up_seconds(params)
     outcomes = []
     for attempt in range(20):
-        # From 0.4 s (before that the interpreter is still starting: a SIGINT there is Python's
-        # own "Fatal Python error", before any parerr code runs) to 0.3 s after the INFO line.
-        delay = 0.4 + (window - 0.1) * attempt / 19
+        # 16 from 0.4 s (before that the interpreter is still starting: a SIGINT there is
+        # Python's own "Fatal Python error", before any parerr code runs) to the end of the
+        # measured start-up; 4 at 0-0.3 s after the INFO line itself (the start-up of one run
+        # can differ from the measured one by more than that on a loaded machine).
+        after_line = attempt >= 16
         process = _node("--ros-args", "--params-file", str(params))
+        head = ""
+        if after_line:
+            for line in process.stderr:
+                head += line
+                if "PoseStamped on" in line:
+                    break
+            delay = 0.1 * (attempt - 16)
+        else:
+            delay = 0.4 + (window - 0.4) * attempt / 15
+        when = f"{delay:.2f} s" + (" after the INFO line" if after_line else "")
         time.sleep(delay)
         process.send_signal(signal.SIGINT)
         try:
             _, stderr = process.communicate(timeout=10)
+            stderr = head + stderr
         except subprocess.TimeoutExpired:
             process.kill()
             _, stderr = process.communicate()
-            pytest.fail(f"SIGINT at {delay:.2f} s lost (no exit within 10 s): {stderr}")
+            pytest.fail(f"SIGINT at {when} lost (no exit within 10 s): {stderr}")
         if "Fatal Python error" in stderr and "parerr_ros" not in stderr:
             # CPython's own initialisation interrupted (site import, the ROS wheels' .pth
             # re-exec), before any parerr code runs: what CPython does there is not ours
             outcomes.append(process.returncode)
             continue
-        assert "Traceback" not in stderr, f"SIGINT at {delay:.2f} s:\n{stderr}"
+        assert "Traceback" not in stderr, f"SIGINT at {when}:\n{stderr}"
         if process.returncode == -signal.SIGINT and not stderr:
             # On a loaded machine the interpreter itself may not be up yet (no handler of
             # Python's, let alone parerr's): the signal's default action ends the process,
             # status 130 in a shell, before it opened anything.
             outcomes.append(process.returncode)
             continue
-        assert process.returncode in (0, 130), f"SIGINT at {delay:.2f} s:\n{stderr}"
+        assert process.returncode in (0, 130), f"SIGINT at {when}:\n{stderr}"
         if process.returncode == 130:
             assert stderr.strip().splitlines()[-1] == INTERRUPTED_LINE, stderr
         outcomes.append(process.returncode)

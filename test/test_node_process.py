@@ -373,3 +373,56 @@ def test_map_service_certifies_the_workspace_bound(tmp_path, client, prr):
         assert np.isfinite(values).sum() > 100  # the maps have OK nodes to compare with
         assert math.isfinite(upper) and np.nanmax(values) <= upper
         assert 0.0 < lower <= upper
+
+
+def test_maps_are_served_by_a_node_of_their_own_under_the_node_s_remapped_names(tmp_path, client):
+    """The map service, the map action and the map topics come from the node ``<name>_maps``
+    (its own DDS participant, so a map's large reply never holds back the pose answers), under
+    the names the node resolves: its namespace and its remaps apply; the batch service comes
+    from ``<name>_batches``, the pose stream from the node itself."""
+    params = tmp_path / "params.yaml"
+    params.write_text("/stage/parerr:\n  ros__parameters:\n    robot: paper-3prr\n")
+    process = subprocess.Popen(
+        [str(NODE), "--ros-args", "--params-file", str(params), "-r", "__ns:=/stage"]
+        + ["-r", "/stage/parerr/compute_error_map:=/stage/maps"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    graph = client.node
+    try:
+
+        def served_by(node_name: str) -> set[str]:
+            if (node_name, "/stage") not in graph.get_node_names_and_namespaces():
+                return set()  # Kilted raises for a node not discovered yet
+            names = graph.get_service_names_and_types_by_node(node_name, "/stage")
+            return {name for name, _ in names}
+
+        def offered() -> bool:
+            nodes = set(graph.get_node_names_and_namespaces())
+            return {("parerr", "/stage"), ("parerr_maps", "/stage")} <= nodes and (
+                "/stage/maps" in served_by("parerr_maps")
+            )
+
+        wait_until(offered, 60, "the map node and its service")
+        maps = served_by("parerr_maps")
+        assert "/stage/parerr/error_map/_action/send_goal" in maps
+        assert not {"/stage/maps", "/stage/parerr/compute_error_map"} & served_by("parerr")
+        wait_until(
+            lambda: "/stage/parerr/compute_pose_errors" in served_by("parerr_batches"),
+            60,
+            "the batch service",
+        )
+        topics = {
+            name for name, _ in graph.get_publisher_names_and_types_by_node("parerr_maps", "/stage")
+        }
+        assert {"/stage/parerr/error_map/position", "/stage/parerr/error_map/orientation"} <= (
+            topics
+        )
+        response = client.call(
+            ComputeErrorMap, "/stage/maps", ComputeErrorMap.Request(phi=0.0, resolution=0.02)
+        )
+        assert response.success and response.n_ok > 0, response.message
+    finally:
+        code, stderr = stop(process)
+    assert code == 0, stderr

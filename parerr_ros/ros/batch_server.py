@@ -32,6 +32,7 @@ from parerr_msgs.srv import ComputePoseErrors
 
 from ..accuracy import resolve_method
 from . import critical
+from .conversions import ARRAYS_AS_GIVEN
 from .parameters import NodeSettings
 from .worker_jobs import MAX_EXHAUSTIVE_POSES, batch_in_worker, exhaustive_refusal, warm_up
 from .workers import ComputeWorker, WorkerCalls, leave_with_parent, sigint_blocked
@@ -158,7 +159,9 @@ class BatchService:
     def close(self) -> None:
         self._worker.close()
 
-    async def _on_request(self, request, response):
+    async def _on_request(self, request, _response):
+        # Our own response, which takes the worker's columns as they are (ARRAYS_AS_GIVEN).
+        response = ComputePoseErrors.Response(**ARRAYS_AS_GIVEN)
         settings = self._settings
         method = request.method or settings.method
         problems = batch_request_problems(request, settings, method)

@@ -196,7 +196,7 @@ def map_request_message(request: ComputeErrorMap.Request, call_id: int) -> Error
 
 def map_message(response: ComputeErrorMap.Response, call_id: int, header) -> ErrorMapMessage:
     """The logged form of a map answer: ``ErrorMap`` carries every field of the response."""
-    message = ErrorMapMessage(header=header, call_id=call_id)
+    message = ErrorMapMessage(header=header, call_id=call_id, **ARRAYS_AS_GIVEN)
     for field in ComputeErrorMap.Response.get_fields_and_field_types():
         setattr(message, field, getattr(response, field))
     return message
@@ -224,6 +224,14 @@ def error_map_from_response(response: ComputeErrorMap.Response) -> ErrorMap:
         orientation_method=np.zeros(shape, dtype=np.uint8),
         seconds=response.computation_time,
     )
+
+
+#: Keyword arguments of a message whose ``array.array`` fields are taken as they are given. A
+#: message made without them copies every array assigned to it (rosidl's setters do when the
+#: message does not check its fields, the default); for a map's 8 MB grids that copy held the
+#: GIL for milliseconds each time, in the process that answers the pose stream. With them the
+#: setter checks the value's type and keeps it.
+ARRAYS_AS_GIVEN = {"check_fields": True}
 
 
 def float_array(values: np.ndarray) -> array.array:

@@ -28,6 +28,7 @@ from rclpy.node import Node
 
 from parerr_msgs.action import ComputeErrorMap
 
+from .conversions import ARRAYS_AS_GIVEN
 from .worker_jobs import (
     MapCanceledError,
     MapProgress,
@@ -59,6 +60,8 @@ class ErrorMapAction:
             outcome (``reply``: the worker's :class:`~.worker_jobs.MapReply`, None when no map
             was computed): publishing and logging, which must not hold the executor.
         callback_group: for the action server and the feedback timer.
+        worker: the worker the maps run in (default: one of its own).
+        name: the action's name (default ``~/error_map``, relative to ``node``).
     """
 
     def __init__(
@@ -69,6 +72,7 @@ class ErrorMapAction:
         deliver: Callable,
         callback_group=None,
         worker: ComputeWorker | None = None,
+        name: str = "~/error_map",
     ) -> None:
         self._node = node
         self._settings = settings
@@ -86,7 +90,7 @@ class ErrorMapAction:
         self.server = ActionServer(
             node,
             ComputeErrorMap,
-            "~/error_map",
+            name,
             self._execute,
             goal_callback=self._on_goal,
             handle_accepted_callback=self._on_accepted,
@@ -152,7 +156,7 @@ class ErrorMapAction:
 
     async def _execute(self, goal_handle):
         goal = goal_handle.request
-        result = ComputeErrorMap.Result()
+        result = ComputeErrorMap.Result(**ARRAYS_AS_GIVEN)
         fill_certificate(result, None)
         reply = None
         try:

@@ -7,7 +7,9 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
 - publishes ``~/pose_error`` (``parerr_msgs/PoseError``): exactly one per commanded pose, with a
   status for poses that are invalid, unreachable or near a singularity;
 - serves ``~/compute_error_map`` (``parerr_msgs/ComputeErrorMap``), computed in a worker
-  process;
+  process, and publishes the maps on ``~/error_map/*``; these and the map action are served by
+  the node ``<name>_maps``, on a DDS participant of their own (:mod:`.map_host`): a map's
+  16 MB reply then never holds back the pose stream's answers;
 - has ``~/compute_pose_errors`` (``parerr_msgs/ComputePoseErrors``, a batch of poses) served by
   a process of its own, the node ``<name>_batches`` (:mod:`.batch_server`): a large batch's
   reply then never holds this process;
@@ -22,7 +24,7 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
   limits, ERROR for singular/unreachable/invalid poses.
 
 The node only wires its parts together: :class:`.PoseStream` (the hot path),
-:class:`.MapServices` (the map service and its worker), :class:`.BatchServer` (the batch
+:class:`.MapHost` (the maps, their service and action), :class:`.BatchServer` (the batch
 server process), :class:`.LogSession` (the MCAP
 log), :class:`.DiagnosticsState` (what ``/diagnostics`` says). Start-up, the executor's spin and
 Ctrl-C are :mod:`.entry`'s.
@@ -48,11 +50,10 @@ from .batch_server import BatchServer
 from .diagnostics import DiagnosticsState
 from .joint_stream import JointStream
 from .log_session import LogSession
-from .map_action import ErrorMapAction
+from .map_host import MapHost
 from .parameters import NODE_NAME, declare_parameters, read_settings
 from .path_check import PathCheckServer
 from .pose_stream import PoseStream
-from .services import MapServices
 
 
 def create_executor(context=None) -> SingleThreadedExecutor:
@@ -87,11 +88,10 @@ class AccuracyNode(Node):
         self.pose_stream = PoseStream(self, settings, self.evaluator, self._diagnostics)
         self.pose_error_publisher = self.pose_stream.publisher
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.map_services = services = MapServices(self, settings, self.log_session)
+        self.map_host = MapHost(self, settings, self.log_session)
+        self.map_services = services = self.map_host.services
+        self.map_action = self.map_host.action
         self.batch_server = BatchServer(self, settings)
-        self.map_action = ErrorMapAction(
-            self, settings, services.check_map, services.deliver_map, services.callback_group
-        )
         self.path_check = PathCheckServer(
             self,
             self.design,
@@ -183,12 +183,9 @@ class AccuracyNode(Node):
         path_check = getattr(self, "path_check", None)
         if path_check is not None:  # before the worker its goals use
             path_check.close()
-        map_action = getattr(self, "map_action", None)
-        if map_action is not None:
-            map_action.close()
-        services = getattr(self, "map_services", None)
-        if services is not None:  # before the log: its reply thread logs the last maps
-            services.close()
+        map_host = getattr(self, "map_host", None)
+        if map_host is not None:  # before the log: its reply thread logs the last maps
+            map_host.close()
         log = getattr(self, "log_session", None)
         if log is not None:
             failure = log.close()

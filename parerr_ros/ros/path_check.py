@@ -45,7 +45,7 @@ from ..accuracy.trajectory import (
     waypoints_from_columns,
 )
 from ..accuracy.units import degrees_text, micrometres_text
-from .conversions import float_array
+from .conversions import ARRAYS_AS_GIVEN, float_array
 from .workers import BrokenProcessPool, await_worker
 
 #: Longest wait between two feedback messages while a chunk is computed or waits [s].
@@ -208,7 +208,9 @@ class PathCheckServer:
     def _result(self, path, errors: PathErrors, method: str, seconds: float) -> CheckPath.Result:
         position_limit, orientation_limit = self._limits
         summary = summarize_path(errors, position_limit, orientation_limit)
-        result = CheckPath.Result(success=True, method=method, n_samples=len(path))
+        result = CheckPath.Result(
+            success=True, method=method, n_samples=len(path), **ARRAYS_AS_GIVEN
+        )
         result.waypoint_samples = array.array("I", path.waypoint_samples.astype(np.uint32))
         result.x, result.y, result.phi = (float_array(path.samples[:, k]) for k in range(3))
         result.max_position_error = float_array(errors.max_position_error)

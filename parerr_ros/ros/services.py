@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import array
 import math
+from dataclasses import dataclass
 
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -100,16 +101,22 @@ def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
 
     def image_of(key):
         height, width, pixels = reply.images[key]
-        image = Image(height=height, width=width, encoding="rgb8", step=3 * width)
+        image = Image(
+            height=height,
+            width=width,
+            encoding="rgb8",
+            step=3 * width,
+            **conversions.ARRAYS_AS_GIVEN,
+        )
         image.header.stamp = stamp
         image.header.frame_id = frame_id
-        image.data = array.array("B", pixels)  # array.array: copied, not checked per element
+        image.data = array.array("B", pixels)
         return image
 
     for name, (grid, unit) in grids.items():
         image = image_of(name)
         legend = image_of(f"{name}_legend") if f"{name}_legend" in reply.images else None
-        raw = Float64MultiArray()
+        raw = Float64MultiArray(**conversions.ARRAYS_AS_GIVEN)
         raw.layout.dim = [
             MultiArrayDimension(label="rows: y [m] upward", size=rows, stride=rows * columns),
             MultiArrayDimension(
@@ -121,20 +128,53 @@ def map_messages(reply: MapReply, stamp, frame_id: str) -> dict[str, tuple]:
     return messages
 
 
+#: The map topics: (message class, name under ``~/error_map/``) per map and kind.
+MAP_TOPICS = {
+    name: ((Image, f"{name}_image"), (Float64MultiArray, name), (Image, f"{name}_legend"))
+    for name in ("position", "orientation")
+}
+
+
+@dataclass(frozen=True)
+class MapNames:
+    """The full names of the map interfaces: ``service``, ``action`` and the map ``topics``
+    (map name -> (image, grid, legend) topic names)."""
+
+    service: str
+    action: str
+    topics: dict[str, tuple[str, str, str]]
+
+    @classmethod
+    def resolved_by(cls, node: Node) -> MapNames:
+        """The names ``node`` gives them (``~/compute_error_map``, ``~/error_map``,
+        ``~/error_map/...``; its remaps apply). An action's name resolves as a topic's."""
+        return cls(
+            service=node.resolve_service_name("~/compute_error_map"),
+            action=node.resolve_topic_name("~/error_map"),
+            topics={
+                name: tuple(node.resolve_topic_name(f"~/error_map/{topic}") for _, topic in kinds)
+                for name, kinds in MAP_TOPICS.items()
+            },
+        )
+
+
 class MapServices:
-    """The map service of ``node`` and the map topics, computed in one worker process.
+    """The map service on ``node`` and the map topics, computed in one worker process, under
+    ``names`` (default: ``node``'s own, :meth:`MapNames.resolved_by`).
 
     Call :meth:`close` to stop the worker (the node's ``close`` does).
     """
 
-    def __init__(self, node: Node, settings: NodeSettings, log: LogSession) -> None:
+    def __init__(
+        self, node: Node, settings: NodeSettings, log: LogSession, names: MapNames | None = None
+    ) -> None:
+        names = names or MapNames.resolved_by(node)
         self._node = node
         self._settings = settings
         self._log = log
         self._logger = node.get_logger()
         self._clock = node.get_clock()
-        # resolve_service_name is not in every rclpy (Humble); "~/" is the node's own name.
-        self.map_service_name = f"{node.get_fully_qualified_name()}/compute_error_map"
+        self.map_service_name = names.service
         # Reentrant: every request is taken at once and queued for the worker (or refused when
         # too many wait), so none waits unseen in the middleware's queue; the deeper service
         # queue absorbs bursts until the executor takes them. The map action and the path
@@ -143,7 +183,7 @@ class MapServices:
         service_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH)
         self.map_service = node.create_service(
             ComputeErrorMap,
-            "~/compute_error_map",
+            names.service,
             self._on_map_request,
             qos_profile=service_qos,
             callback_group=group,
@@ -155,14 +195,13 @@ class MapServices:
             reliability=ReliabilityPolicy.RELIABLE,
         )
         self.map_publishers = {
-            name: (
-                node.create_publisher(Image, f"~/error_map/{name}_image", latched),
-                node.create_publisher(Float64MultiArray, f"~/error_map/{name}", latched),
-                node.create_publisher(Image, f"~/error_map/{name}_legend", latched),
+            name: tuple(
+                node.create_publisher(message_class, topic, latched)
+                for (message_class, _), topic in zip(kinds, names.topics[name], strict=True)
             )
-            for name in ("position", "orientation")
+            for name, kinds in MAP_TOPICS.items()
         }
-        self.map_action_name = f"{node.get_fully_qualified_name()}/error_map"
+        self.map_action_name = names.action
         self._worker = ComputeWorker()
         # The kernels compiled (or loaded) and matplotlib imported now, not by the first call:
         # a first map or batch is then as fast as the next ones.
@@ -225,7 +264,9 @@ class MapServices:
         the node's other parts that share the worker (the path check's chunks)."""
         return self._worker.submit(function, *args)
 
-    async def _on_map_request(self, request, response):
+    async def _on_map_request(self, request, _response):
+        # Our own response, which takes the worker's arrays as they are (ARRAYS_AS_GIVEN).
+        response = ComputeErrorMap.Response(**conversions.ARRAYS_AS_GIVEN)
         self._map_calls += 1
         call_id = self._map_calls
         self._log.write_request(
