@@ -195,11 +195,11 @@ def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
 
 
 def test_ctrl_c_on_call_map_during_its_goal_ends_without_a_traceback(tmp_path, client):
-    """``parerr call-map`` interrupted while its goal computes: exit 130, one line, no
-    traceback. The Ctrl-C is raised only between two spins, never inside one of rclpy's
-    constructors. Whether the cancel is confirmed is not asserted: on Kilted, in about half the
-    runs (old and new client alike), the command said "cancel not confirmed" (not diagnosed;
-    see the issue note)."""
+    """``parerr call-map`` interrupted while its goal computes: exit 130, one line saying the
+    goal was canceled, no traceback, and the next goal runs at once (the long one is gone). The
+    Ctrl-C is raised only between two spins, never inside one of rclpy's constructors. The
+    Ctrl-C can come before the goal's acceptance reached the command (on Kilted in about one
+    run of four): the goal is then canceled by its id."""
     process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3rpr"))
     parerr = [str(Path(sys.executable).parent / "parerr"), "call-map", "--phi", "0"]
     try:
@@ -235,7 +235,11 @@ def test_ctrl_c_on_call_map_during_its_goal_ends_without_a_traceback(tmp_path, c
         _, stderr = slow.communicate(timeout=30)
         assert slow.returncode == 130, stderr
         assert "Traceback" not in stderr and "Exception ignored" not in stderr
-        assert stderr.strip().splitlines()[-1].startswith("parerr: interrupted; map goal "), stderr
+        assert stderr.strip().splitlines()[-1] == "parerr: interrupted; map goal canceled", stderr
+        started = time.monotonic()
+        again = subprocess.run([*parerr, "--resolution", "0.02"], capture_output=True, text=True)
+        assert again.returncode == 0, again.stderr
+        assert "queued" not in again.stderr and time.monotonic() - started < 30, again.stderr
     finally:
         code, stderr = stop(process)
     assert code == 0, stderr

@@ -14,6 +14,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
+import uuid
 
 #: How long a canceled goal may take to confirm [s] before the command exits anyway.
 CANCEL_WAIT = 3.0
@@ -101,6 +102,7 @@ def run_map_goal(
             the node to cancel the goal.
     """
     from rclpy.action import ActionClient
+    from unique_identifier_msgs.msg import UUID
 
     from parerr_msgs.action import ComputeErrorMap
 
@@ -121,9 +123,13 @@ def run_map_goal(
             progress(feedback.poses_done, feedback.n_poses)
 
     handle = None
+    goal_ids = []  # of every goal sent, for a Ctrl-C before any acceptance came back
     try:
         for _ in range(3):
-            sent = client.send_goal_async(goal, feedback_callback=on_feedback)
+            goal_ids.append(UUID(uuid=list(uuid.uuid4().bytes)))
+            sent = client.send_goal_async(
+                goal, feedback_callback=on_feedback, goal_uuid=goal_ids[-1]
+            )
             spin_until(node, sent, ACCEPT_WAIT, ctrl_c)
             if sent.done():
                 break
@@ -136,9 +142,25 @@ def run_map_goal(
         spin_until(node, result, None, ctrl_c)
         return result.result().status, result.result().result
     except KeyboardInterrupt:
-        canceled = False
-        if handle is not None and handle.accepted:
-            cancel = handle.cancel_goal_async()
-            spin_until(node, cancel, CANCEL_WAIT)  # a second Ctrl-C only waits for it
-            canceled = cancel.done() and bool(cancel.result().goals_canceling)
-        raise GoalInterruptedError(canceled) from None
+        if handle is not None:
+            goal_ids = [handle.goal_id] if handle.accepted else []
+        raise GoalInterruptedError(cancel_goals(node, client, goal_ids)) from None
+
+
+def cancel_goals(node, client, goal_ids: list) -> bool:
+    """Ask the server to cancel the goals ``goal_ids`` of ``client``; whether it confirmed a
+    cancel within :data:`CANCEL_WAIT`. By id, not through a goal handle: a Ctrl-C can come
+    before the goal's acceptance (on Kilted, in about one run of four while the node already
+    computed it), and the goal must not run on unasked."""
+    from rclpy.action.client import ClientGoalHandle
+
+    from parerr_msgs.action import ComputeErrorMap
+
+    accepted = ComputeErrorMap.Impl.SendGoalService.Response(accepted=True)
+    cancels = [
+        ClientGoalHandle(client, goal_id, accepted).cancel_goal_async() for goal_id in goal_ids
+    ]
+    deadline = time.monotonic() + CANCEL_WAIT
+    for cancel in cancels:  # a second Ctrl-C only waits for them
+        spin_until(node, cancel, max(deadline - time.monotonic(), 0.0))
+    return any(cancel.done() and cancel.result().goals_canceling for cancel in cancels)
