@@ -375,11 +375,11 @@ def test_map_service_certifies_the_workspace_bound(tmp_path, client, prr):
         assert 0.0 < lower <= upper
 
 
-def test_maps_are_served_by_a_node_of_their_own_under_the_node_s_remapped_names(tmp_path, client):
-    """The map service, the map action and the map topics come from the node ``<name>_maps``
-    (its own DDS participant, so a map's large reply never holds back the pose answers), under
-    the names the node resolves: its namespace and its remaps apply; the batch service comes
-    from ``<name>_batches``, the pose stream from the node itself."""
+def test_long_jobs_are_served_by_a_node_of_their_own_under_remapped_names(tmp_path, client):
+    """The map service, the map action, the map topics and the path check come from the node
+    ``<name>_jobs`` (its own DDS participant, so a large reply never holds back the pose
+    answers), under the names the node resolves: its namespace and its remaps apply; the batch
+    service comes from ``<name>_batches``, the pose stream from the node itself."""
     params = tmp_path / "params.yaml"
     params.write_text("/stage/parerr:\n  ros__parameters:\n    robot: paper-3prr\n")
     process = subprocess.Popen(
@@ -400,13 +400,14 @@ def test_maps_are_served_by_a_node_of_their_own_under_the_node_s_remapped_names(
 
         def offered() -> bool:
             nodes = set(graph.get_node_names_and_namespaces())
-            return {("parerr", "/stage"), ("parerr_maps", "/stage")} <= nodes and (
-                "/stage/maps" in served_by("parerr_maps")
+            return {("parerr", "/stage"), ("parerr_jobs", "/stage")} <= nodes and (
+                "/stage/maps" in served_by("parerr_jobs")
             )
 
         wait_until(offered, 60, "the map node and its service")
-        maps = served_by("parerr_maps")
+        maps = served_by("parerr_jobs")
         assert "/stage/parerr/error_map/_action/send_goal" in maps
+        assert "/stage/parerr/check_path/_action/send_goal" in maps
         assert not {"/stage/maps", "/stage/parerr/compute_error_map"} & served_by("parerr")
         wait_until(
             lambda: "/stage/parerr/compute_pose_errors" in served_by("parerr_batches"),
@@ -414,7 +415,7 @@ def test_maps_are_served_by_a_node_of_their_own_under_the_node_s_remapped_names(
             "the batch service",
         )
         topics = {
-            name for name, _ in graph.get_publisher_names_and_types_by_node("parerr_maps", "/stage")
+            name for name, _ in graph.get_publisher_names_and_types_by_node("parerr_jobs", "/stage")
         }
         assert {"/stage/parerr/error_map/position", "/stage/parerr/error_map/orientation"} <= (
             topics

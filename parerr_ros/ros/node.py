@@ -7,9 +7,7 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
 - publishes ``~/pose_error`` (``parerr_msgs/PoseError``): exactly one per commanded pose, with a
   status for poses that are invalid, unreachable or near a singularity;
 - serves ``~/compute_error_map`` (``parerr_msgs/ComputeErrorMap``), computed in a worker
-  process, and publishes the maps on ``~/error_map/*``; these and the map action are served by
-  the node ``<name>_maps``, on a DDS participant of their own (:mod:`.map_host`): a map's
-  16 MB reply then never holds back the pose stream's answers;
+  process, and publishes the maps on ``~/error_map/*``;
 - has ``~/compute_pose_errors`` (``parerr_msgs/ComputePoseErrors``, a batch of poses) served by
   a process of its own, the node ``<name>_batches`` (:mod:`.batch_server`): a large batch's
   reply then never holds this process;
@@ -20,11 +18,14 @@ Topics and services (names relative to the node, so ``--ros-args -r`` remaps the
   direct kinematics of the ``joint_names`` readings (:mod:`.joint_stream`);
 - serves the action ``~/check_path`` (``parerr_msgs/action/CheckPath``): every pose along a
   densified waypoint path, chunks in the services' worker (:mod:`.path_check`);
+- the maps (service, action, topics) and the path check are served by the node ``<name>_jobs``,
+  in this process but on a DDS participant of its own (:mod:`.job_host`): a large reply then
+  never holds back the pose stream's answers;
 - publishes ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): OK, WARN above the error
   limits, ERROR for singular/unreachable/invalid poses.
 
 The node only wires its parts together: :class:`.PoseStream` (the hot path),
-:class:`.MapHost` (the maps, their service and action), :class:`.BatchServer` (the batch
+:class:`.JobHost` (the maps and the path check), :class:`.BatchServer` (the batch
 server process), :class:`.LogSession` (the MCAP
 log), :class:`.DiagnosticsState` (what ``/diagnostics`` says). Start-up, the executor's spin and
 Ctrl-C are :mod:`.entry`'s.
@@ -48,11 +49,10 @@ from parerr_msgs.msg import PoseError
 from ..accuracy import SinglePoseEvaluator, builtin_robots
 from .batch_server import BatchServer
 from .diagnostics import DiagnosticsState
+from .job_host import JobHost
 from .joint_stream import JointStream
 from .log_session import LogSession
-from .map_host import MapHost
 from .parameters import NODE_NAME, declare_parameters, read_settings
-from .path_check import PathCheckServer
 from .pose_stream import PoseStream
 
 
@@ -88,19 +88,11 @@ class AccuracyNode(Node):
         self.pose_stream = PoseStream(self, settings, self.evaluator, self._diagnostics)
         self.pose_error_publisher = self.pose_stream.publisher
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.map_host = MapHost(self, settings, self.log_session)
-        self.map_services = services = self.map_host.services
-        self.map_action = self.map_host.action
+        self.job_host = JobHost(self, settings, self.log_session)
+        self.map_services = self.job_host.services
+        self.map_action = self.job_host.action
+        self.path_check = self.job_host.path_check
         self.batch_server = BatchServer(self, settings)
-        self.path_check = PathCheckServer(
-            self,
-            self.design,
-            settings.method,
-            settings.edge_points,
-            settings.position_error_limit,
-            settings.orientation_error_limit,
-            services.submit,
-        )
         self.joint_stream = None
         if settings.joint_state_topic:
             self.joint_stream = JointStream(
@@ -131,6 +123,7 @@ class AccuracyNode(Node):
             f"{self.pose_error_publisher.topic_name}"
             + (f", logging to {settings.mcap_path}" if self.log_session.active else "")
         )
+        self.job_host.start()
 
     def _joint_log_topics(self) -> list[tuple[str, type, int]]:
         """The joint stream's logged channels (none when it is off)."""
@@ -180,12 +173,9 @@ class AccuracyNode(Node):
         batch_server = getattr(self, "batch_server", None)
         if batch_server is not None:
             batch_server.close()
-        path_check = getattr(self, "path_check", None)
-        if path_check is not None:  # before the worker its goals use
-            path_check.close()
-        map_host = getattr(self, "map_host", None)
-        if map_host is not None:  # before the log: its reply thread logs the last maps
-            map_host.close()
+        job_host = getattr(self, "job_host", None)
+        if job_host is not None:  # before the log: its reply thread logs the last maps
+            job_host.close()
         log = getattr(self, "log_session", None)
         if log is not None:
             failure = log.close()

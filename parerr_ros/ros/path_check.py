@@ -70,6 +70,7 @@ class PathCheckServer:
         position_error_limit [m], orientation_error_limit [rad]: the node's limits (0 = off).
         submit: ``submit(function, *args)`` runs ``function(*args)`` in the worker process and
             returns a ``concurrent.futures.Future`` (:meth:`.workers.ComputeWorker.submit`).
+        name: the action's name (default ``~/check_path``, relative to ``node``).
     """
 
     def __init__(
@@ -81,6 +82,7 @@ class PathCheckServer:
         position_error_limit: float,
         orientation_error_limit: float,
         submit: Submit,
+        name: str = "~/check_path",
     ) -> None:
         self._node = node
         self._design = design
@@ -92,11 +94,11 @@ class PathCheckServer:
         self._lock = threading.Lock()
         self._active = 0
         self._closing = threading.Event()
-        self.action_name = f"{node.get_fully_qualified_name()}/check_path"
+        self.action_name = node.resolve_topic_name(name)  # an action resolves as a topic
         self.server = ActionServer(
             node,
             CheckPath,
-            "~/check_path",
+            name,
             execute_callback=self._execute,
             goal_callback=lambda _goal: GoalResponse.ACCEPT,
             cancel_callback=lambda _goal_handle: CancelResponse.ACCEPT,

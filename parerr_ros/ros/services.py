@@ -137,17 +137,20 @@ MAP_TOPICS = {
 
 @dataclass(frozen=True)
 class MapNames:
-    """The full names of the map interfaces: ``service``, ``action`` and the map ``topics``
-    (map name -> (image, grid, legend) topic names)."""
+    """The full names of the node's long jobs' interfaces: the map ``service``, the map
+    ``action``, the map ``topics`` (map name -> (image, grid, legend) topic names) and the
+    ``path_check`` action."""
 
     service: str
     action: str
     topics: dict[str, tuple[str, str, str]]
+    path_check: str
 
     @classmethod
     def resolved_by(cls, node: Node) -> MapNames:
         """The names ``node`` gives them (``~/compute_error_map``, ``~/error_map``,
-        ``~/error_map/...``; its remaps apply). An action's name resolves as a topic's."""
+        ``~/error_map/...``, ``~/check_path``; its remaps apply). An action's name resolves as
+        a topic's."""
         return cls(
             service=node.resolve_service_name("~/compute_error_map"),
             action=node.resolve_topic_name("~/error_map"),
@@ -155,6 +158,7 @@ class MapNames:
                 name: tuple(node.resolve_topic_name(f"~/error_map/{topic}") for _, topic in kinds)
                 for name, kinds in MAP_TOPICS.items()
             },
+            path_check=node.resolve_topic_name("~/check_path"),
         )
 
 
