@@ -148,35 +148,42 @@ def worker_pids(pid: int) -> list[int]:
     return children
 
 
+def batch_server_warm(client) -> None:
+    """One small batch answered: the batch server process is up and its worker warm, so that
+    their start-up CPU is not taken for a map's worker computing (:func:`a_worker_computes`)."""
+    small = ComputePoseErrors.Request(x=[0.0], y=[0.0], phi=[0.0])
+    assert client.call(ComputePoseErrors, "/parerr/compute_pose_errors", small, retry=True).success
+
+
+def a_worker_computes(node_pid: int, seconds: float):
+    """A predicate: true once one of the node's children has spent ``seconds`` of CPU more than
+    when first seen (those there now are seen now; the node's children, multiprocessing's
+    resource tracker and its workers, start at different moments)."""
+    first_seen = {pid: cpu_seconds(pid) for pid in worker_pids(node_pid)}
+
+    def computes() -> bool:
+        for pid in worker_pids(node_pid):
+            spent = cpu_seconds(pid)
+            if spent > first_seen.setdefault(pid, spent) + seconds:
+                return True
+        return False
+
+    return computes
+
+
 def test_a_dead_worker_fails_its_call_and_the_next_one_works(tmp_path, client):
     process = start_node(write_params(tmp_path / "params.yaml", robot="paper-3rpr"))
     try:
         client.wait_connected(process)
-        # the batch server process up and its worker warm first: its start-up CPU is not
-        # taken below for the map's worker computing
-        small = ComputePoseErrors.Request(x=[0.0], y=[0.0], phi=[0.0])
-        assert client.call(
-            ComputePoseErrors, "/parerr/compute_pose_errors", small, retry=True
-        ).success
+        batch_server_warm(client)
         service = client.node.create_client(ComputeErrorMap, "/parerr/compute_error_map")
         assert service.wait_for_service(timeout_sec=30)
         # a map of many seconds (edges at 0.5 mm; exhaustive maps this large are refused)
         slow = service.call_async(
             ComputeErrorMap.Request(phi=0.0, resolution=0.0005, method="edges")
         )
-        # kill only once a worker computes the map (its CPU time grows), on any machine's load;
-        # the node's children (multiprocessing's resource tracker, its worker processes) start
-        # at different moments, so each one's CPU time is counted from when it is first seen
-        first_seen: dict[int, float] = {}
-
-        def a_worker_computes() -> bool:
-            for pid in worker_pids(process.pid):
-                spent = cpu_seconds(pid)
-                if spent > first_seen.setdefault(pid, spent) + 0.3:
-                    return True
-            return False
-
-        wait_until(a_worker_computes, 60, "a worker computing the map")
+        # kill only once a worker computes the map (its CPU time grows), on any machine's load
+        wait_until(a_worker_computes(process.pid, 0.3), 60, "a worker computing the map")
         for pid in worker_pids(process.pid):
             os.kill(pid, signal.SIGKILL)
         wait_until(slow.done, 120, "the killed map's reply")
@@ -204,25 +211,10 @@ def test_ctrl_c_on_call_map_during_its_goal_ends_without_a_traceback(tmp_path, c
     parerr = [str(Path(sys.executable).parent / "parerr"), "call-map", "--phi", "0"]
     try:
         client.wait_connected(process)
-        # the batch server up and the map action's worker warm first: their start-up CPU is
-        # not taken for the goal computing
-        small = ComputePoseErrors.Request(x=[0.0], y=[0.0], phi=[0.0])
-        assert client.call(
-            ComputePoseErrors, "/parerr/compute_pose_errors", small, retry=True
-        ).success
+        batch_server_warm(client)  # and the map action's worker warm by a quick goal
         quick = subprocess.run([*parerr, "--resolution", "0.02"], capture_output=True, text=True)
         assert quick.returncode == 0, quick.stderr
-        first_seen: dict[int, float] = {}
-
-        def a_worker_computes() -> bool:
-            for pid in worker_pids(process.pid):
-                spent = cpu_seconds(pid)
-                if spent > first_seen.setdefault(pid, spent) + 0.5:
-                    return True
-            return False
-
-        for pid in worker_pids(process.pid):  # the idle CPU of each, before the goal
-            first_seen[pid] = cpu_seconds(pid)
+        computes = a_worker_computes(process.pid, 0.5)  # the idle CPU of each, before the goal
         # edges at 0.5 mm: a goal of a minute or more
         slow = subprocess.Popen(
             [*parerr, "--resolution", "0.0005", "--method", "edges"],
@@ -230,7 +222,7 @@ def test_ctrl_c_on_call_map_during_its_goal_ends_without_a_traceback(tmp_path, c
             stderr=subprocess.PIPE,
             text=True,
         )
-        wait_until(a_worker_computes, 60, "the goal computing")
+        wait_until(computes, 60, "the goal computing")
         slow.send_signal(signal.SIGINT)
         _, stderr = slow.communicate(timeout=30)
         assert slow.returncode == 130, stderr
