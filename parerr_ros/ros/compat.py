@@ -1,11 +1,11 @@
 """The few rclpy differences between the ROS 2 distributions parerr runs on.
 
 parerr is tested on Jazzy (rclpy 7.1, the default) and Kilted (rclpy 9.1) from the PyPI wheels,
-and is built with colcon on Humble (rclpy 3.3) too. Everything else it uses behaves the same on
-all of them (``Node.resolve_service_name``, missing in Humble, is not used: the node names its
-service from ``get_fully_qualified_name``); ``tools/probe_rclpy_api.py`` checks that in a venv,
-and the README's "ROS 2 distributions" section has the table. What differs, and what this module
-does about it:
+not on Humble (rclpy 3.3): ``Node.resolve_service_name`` and ``resolve_topic_name``, which the
+node uses for the names its batch server and job host serve under, are missing there. Everything
+else it uses behaves the same on Jazzy and Kilted; ``tools/probe_rclpy_api.py`` checks that in
+a venv, and the README's "ROS 2 distributions" section has the table. What differs, and what
+this module does about it:
 
 - ``rclpy.experimental.EventsExecutor`` exists on Jazzy and Kilted (not Humble), but in both
   wheels its ``spin()`` runs no callback at all and does not return on SIGINT/SIGTERM, while
