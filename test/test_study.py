@@ -28,6 +28,7 @@ from parerr_ros.studies import StudyError, run_study, study_from_mapping
 from parerr_ros.studies.params import apply_family, family_defaults
 from parerr_ros.studies.pareto import pareto_front
 from parerr_ros.studies.scoring import ScoringSettings
+from parerr_ros.studies.table import read_rows
 from parerr_ros.studies.tasks import score_batch
 
 VENV_BIN = Path(sys.executable).parent
@@ -415,7 +416,8 @@ def test_ctrl_c_keeps_finished_designs(tmp_path):
         deadline = time.monotonic() + 120
         parts = out / "results.parts"
         while time.monotonic() < deadline and process.poll() is None:
-            if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 3:
+            # The run's stream, read while it is written (its last batch may be torn).
+            if sum(len(read_rows(path)) for path in parts.glob("part-*.arrows")) >= 3:
                 break
             time.sleep(0.1)
         os.killpg(process.pid, signal.SIGINT)
@@ -546,6 +548,82 @@ def test_decisive_nodes_are_few():
     order = ok[np.argsort(full.max_position_error[ok], kind="stable")]
     for rank in (*corners_first.percentile_ranks(ok.size), ok.size - 1):
         assert order[rank] in nodes
+
+
+def brute_force_decisive(values, blocks, agreement, excess, measure_agreement) -> set[int]:
+    """decisive_nodes from its definition, node by node with sorted lists (no partition,
+    no masks): a node can hold a statistic when its value's interval [v (1 - agreement),
+    v (1 + excess)] meets the statistic's own possible range."""
+    ok = [i for i in range(len(values.status)) if values.status[i] == Status.OK]
+    found: set[int] = set()
+
+    def maximum(array, members):
+        if members:
+            top_low = max(array[i] * (1 - agreement) for i in members)
+            found.update(i for i in members if array[i] * (1 + excess) >= top_low)
+
+    for array in (values.position, values.orientation):
+        maximum(array, ok)
+        for block in blocks:
+            maximum(array, [i for i in ok if block.start <= i < block.stop])
+    if ok:
+        virtual = (len(ok) - 1) * 0.95
+        first, second = math.floor(virtual), min(math.floor(virtual) + 1, len(ok) - 1)
+        lows = sorted(values.position[i] * (1 - agreement) for i in ok)
+        highs = sorted(values.position[i] * (1 + excess) for i in ok)
+        found.update(
+            i
+            for i in ok
+            if values.position[i] * (1 + excess) >= lows[first]
+            and values.position[i] * (1 - agreement) <= highs[second]
+        )
+    measures = {i: abs(m) for i, m in enumerate(values.min_type2_measure) if math.isfinite(abs(m))}
+    if measures:
+        slack = {i: m * agreement + measure_agreement for i, m in measures.items()}
+        least = min(m + slack[i] for i, m in measures.items())
+        found.update(i for i, m in measures.items() if m - slack[i] <= least)
+    return found
+
+
+@pytest.mark.parametrize("field", ["smooth", "flat", "ties"])
+def test_decisive_nodes_match_their_definition(field):
+    """decisive_nodes (one mask pass) against its definition evaluated node by node, on
+    fields with nodes not OK (NaN errors, some without a measure), a flat one (every node
+    within the edge excess of the maximum) and one with exact ties."""
+    from parerr_ros.studies import corners_first
+
+    rng = np.random.default_rng({"smooth": 1, "flat": 2, "ties": 3}[field])
+    count = 600
+    status = np.where(rng.random(count) < 0.1, int(Status.UNREACHABLE), int(Status.OK))
+    status[rng.random(count) < 0.03] = int(Status.SINGULAR)
+    base = {
+        "smooth": 1e-5 * (1 + rng.random(count)),
+        "flat": 1e-5 * (1 + 1e-4 * rng.random(count)),
+        "ties": 1e-5 * rng.integers(1, 6, count).astype(float),
+    }[field]
+    ok = status == int(Status.OK)
+    measure = rng.random(count) * np.where(rng.random(count) < 0.05, np.nan, 1.0)
+    measure[rng.integers(0, count, 4)] = 1e-13  # several nearly equal least measures
+    values = corners_first.NodeValues(
+        status=status.astype(np.uint8),
+        position=np.where(ok, base, np.nan),
+        orientation=np.where(ok, base[::-1] * 30.0, np.nan),
+        nominal_joints=np.zeros((count, 3)),
+        min_type2_measure=measure,
+        decisive=count,
+    )
+    blocks = [slice(0, 250), slice(250, 600)]
+    nodes = corners_first.decisive_nodes(values, blocks)
+    expected = brute_force_decisive(
+        values,
+        blocks,
+        corners_first.CORNER_AGREEMENT,
+        corners_first.EDGE_EXCESS,
+        corners_first.MEASURE_AGREEMENT,
+    )
+    assert nodes.tolist() == sorted(expected)
+    if field == "flat":
+        assert len(expected) > 0.5 * ok.sum()  # the wide band this field is for
 
 
 def test_certified_objective_is_a_direct_certify_call(client, tmp_path):

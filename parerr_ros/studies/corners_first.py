@@ -67,45 +67,48 @@ def percentile_ranks(count: int, q: float = 95.0) -> tuple[int, int]:
     return low, min(low + 1, count - 1)
 
 
-def _band(values: np.ndarray, subset: np.ndarray, ranks: tuple[int, ...]) -> np.ndarray:
-    """Nodes of ``subset`` (indices) that can hold the given order statistics of the true
-    values, when each true value lies in [v (1 - CORNER_AGREEMENT), v (1 + EDGE_EXCESS)]."""
-    chosen = values[subset]
+def _percentile_band(values: np.ndarray, ok: np.ndarray, ranks: tuple[int, int]) -> np.ndarray:
+    """Nodes of ``ok`` (indices) that can hold the given order statistics of the true values,
+    when each true value lies in [v (1 - CORNER_AGREEMENT), v (1 + EDGE_EXCESS)]."""
+    chosen = values[ok]
     low = chosen * (1.0 - CORNER_AGREEMENT)
     high = chosen * (1.0 + EDGE_EXCESS)
-    if ranks == (len(subset) - 1,):  # the maximum: every low is below the largest high
-        return subset[high >= low.max()]
-    band_low = np.partition(low, min(ranks))[min(ranks)]
-    band_high = np.partition(high, max(ranks))[max(ranks)]
-    return subset[(high >= band_low) & (low <= band_high)]
+    band_low = np.partition(low, ranks[0])[ranks[0]]
+    band_high = np.partition(high, ranks[1])[ranks[1]]
+    return ok[(high >= band_low) & (low <= band_high)]
 
 
 def decisive_nodes(values: NodeValues, blocks: list[slice]) -> np.ndarray:
-    """Indices of the nodes whose exact value can decide a row's order statistics: the
-    maxima of both errors overall and per orientation block, the two order statistics of
+    """Indices (sorted) of the nodes whose exact value can decide a row's order statistics:
+    the maxima of both errors overall and per orientation block, the two order statistics of
     the position error's 95th percentile, and the smallest Type 2 measure.
 
     Every other node is certainly below or above the band of the statistic it could affect,
     so the statistic of an array holding exact values at these nodes (and the corner maxima
-    elsewhere) is the statistic of the exact values.
+    elsewhere) is the statistic of the exact values. The errors are NaN where a node is not
+    OK, and NaN takes no part in a maximum or a comparison here.
     """
+    decisive = np.zeros(len(values.status), dtype=bool)
     ok = np.flatnonzero(values.status == Status.OK)
-    found = []
-    if ok.size:
-        for array in (values.position, values.orientation):
-            found.append(_band(array, ok, (ok.size - 1,)))
-            for block in blocks:
-                inside = ok[(ok >= block.start) & (ok < block.stop)]
-                if inside.size:
-                    found.append(_band(array, inside, (inside.size - 1,)))
-        found.append(_band(values.position, ok, percentile_ranks(ok.size)))
-    # The smallest Type 2 measure, over every node that has one (OK or not).
-    measure = np.abs(values.min_type2_measure)
-    known = np.flatnonzero(np.isfinite(measure))
-    if known.size:
-        slack = measure[known] * CORNER_AGREEMENT + MEASURE_AGREEMENT
-        found.append(known[measure[known] - slack <= np.min(measure[known] + slack)])
-    return np.unique(np.concatenate(found)) if found else np.zeros(0, dtype=np.intp)
+    with np.errstate(invalid="ignore"):
+        if ok.size:
+            for array in (values.position, values.orientation):
+                low = array * (1.0 - CORNER_AGREEMENT)
+                high = array * (1.0 + EDGE_EXCESS)
+                # A node can hold a maximum when its highest value reaches the largest lowest
+                # value of the nodes it is compared with.
+                decisive |= high >= np.fmax.reduce(low[ok])
+                for block in blocks:
+                    inside = low[block]
+                    if np.any(values.status[block] == Status.OK):
+                        decisive[block] |= high[block] >= np.fmax.reduce(inside)
+            decisive[_percentile_band(values.position, ok, percentile_ranks(ok.size))] = True
+        # The smallest Type 2 measure, over every node that has one (OK or not).
+        measure = np.abs(values.min_type2_measure)
+        if np.isfinite(measure).any():
+            slack = measure * CORNER_AGREEMENT + MEASURE_AGREEMENT
+            decisive |= measure - slack <= np.fmin.reduce(measure + slack)
+    return np.flatnonzero(decisive)
 
 
 def node_values(

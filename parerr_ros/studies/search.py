@@ -106,18 +106,24 @@ class DaskMap:
 
     Each call gets one generation: all its candidates go to :meth:`StudyRunner.evaluate` at
     once, spread over the cluster (a few tasks per worker thread, several designs each, so
-    they run in parallel and are stored as each task finishes); then ``func`` is applied to
-    each candidate, reading the stored row.
+    they run in parallel and are stored as each task finishes); each candidate's objective
+    value is then ``value(row)`` of its row. The optimizer's ``func`` wraps the same objective
+    (:func:`optimize`), so it is not called again: that would look every row up once more.
     """
 
-    def __init__(self, evaluate: Evaluate, decode: Callable[[np.ndarray], dict]) -> None:
+    def __init__(
+        self,
+        evaluate: Evaluate,
+        decode: Callable[[np.ndarray], dict],
+        value: Callable[[dict], float],
+    ) -> None:
         self.evaluate = evaluate
         self.decode = decode
+        self.value = value
 
     def __call__(self, func, iterable) -> list[float]:
-        points = [np.asarray(x) for x in iterable]
-        self.evaluate([self.decode(x) for x in points], SPREAD)
-        return [func(x) for x in points]
+        rows = self.evaluate([self.decode(np.asarray(x)) for x in iterable], SPREAD)
+        return [self.value(row) for row in rows]
 
 
 def optimize(spec, evaluate: Evaluate) -> dict:
@@ -151,8 +157,11 @@ def optimize(spec, evaluate: Evaluate) -> dict:
                 values[parameter.label] = float(value)
         return values
 
+    def objective_of(row: dict) -> float:
+        return objective_value(row, spec.objective, spec.constraints)
+
     def func(x: np.ndarray) -> float:
-        return objective_value(evaluate([decode(x)], 1)[0], spec.objective, spec.constraints)
+        return objective_of(evaluate([decode(x)], 1)[0])
 
     x0 = None
     if spec.search.include_base:
@@ -175,7 +184,7 @@ def optimize(spec, evaluate: Evaluate) -> dict:
         rng=spec.search.seed,
         polish=False,
         updating="deferred",
-        workers=DaskMap(evaluate, decode),
+        workers=DaskMap(evaluate, decode, objective_of),
         integrality=integrality if any(integrality) else None,
         x0=x0,
         init="sobol",
