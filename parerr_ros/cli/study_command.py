@@ -73,6 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     """Run the ``study`` command; returns the exit status."""
     from ..studies import StudyError, load_study
+    from ..studies.pareto import import_in_background
     from ..studies.runner import Progress, dask_client
     from ..studies.study import run_study
     from ..studies.table import TableMismatchError
@@ -91,6 +92,7 @@ def run(args) -> int:
     if refusal:
         print(f"parerr study: --out: {refusal}", file=sys.stderr)
         return 2
+    import_in_background()  # while the cluster starts
     try:
         with dask_client(args.scheduler, args.workers) as client:
             summary = run_study(spec, args.out, client, progress=Progress())

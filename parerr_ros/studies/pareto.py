@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 import threading
 from pathlib import Path
@@ -47,17 +48,33 @@ def front_rows(rows: list[dict]) -> list[dict]:
 LOG_SPAN = 10.0
 
 
+#: Modules a study run imports after its search has started: scipy's optimizer and
+#: quasi-random engines (first needed by the search), then matplotlib's figure and PNG
+#: writer (at the end). About 1.6 s and 1 s of imports on this project's machine.
+RUN_IMPORTS = (
+    "scipy.optimize",
+    "scipy.stats.qmc",
+    "matplotlib.figure",
+    "matplotlib.backends.backend_agg",
+)
+_importer: threading.Thread | None = None
+
+
 def import_in_background() -> threading.Thread:
-    """Import matplotlib's figure and PNG writer on a daemon thread (about 1 s of imports),
-    so that a study pays for them while it waits for its workers rather than at the end."""
+    """Import :data:`RUN_IMPORTS` on a daemon thread, once per process, so that a study pays
+    for them while its cluster starts and its workers load their kernels, rather than with
+    idle workers (a search's first import) or at the end (the picture's). A module the run
+    reaches first is then imported by the run itself; the import lock keeps that safe."""
+    global _importer
+    if _importer is None:
 
-    def imports() -> None:
-        import matplotlib.backends.backend_agg  # noqa: F401
-        import matplotlib.figure  # noqa: F401
+        def imports() -> None:
+            for name in RUN_IMPORTS:
+                importlib.import_module(name)
 
-    thread = threading.Thread(target=imports, name="parerr-pareto-imports", daemon=True)
-    thread.start()
-    return thread
+        _importer = threading.Thread(target=imports, name="parerr-study-imports", daemon=True)
+        _importer.start()
+    return _importer
 
 
 def save_pareto_png(

@@ -29,7 +29,7 @@ from .tasks import CandidateBatch, score_candidates, warm_up
 #: ``batch_size`` that spreads a call's designs over the cluster's worker threads.
 SPREAD = 0
 #: Tasks per worker thread when a call is spread (load balance against round trips).
-TASKS_PER_THREAD = 5
+TASKS_PER_THREAD = 2
 #: Dask settings of the default LocalCluster (its workers inherit them): no statistical
 #: profiler in the workers, and the periodic housekeeping (event-loop watchdog, system
 #: monitor, work stealing) at 1-5 s instead of 20-500 ms. On two cores, an idle cluster's

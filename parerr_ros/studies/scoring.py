@@ -160,8 +160,9 @@ def score_mapping(mapping: dict, settings: ScoringSettings) -> dict:
     ok = result.status == Status.OK
     position, orientation = result.position, result.orientation
     row: dict = {"n_nodes": int(len(poses))}
+    counts = np.bincount(result.status, minlength=len(Status))
     for status in Status:
-        row[f"n_{status.name.lower()}"] = int(np.sum(result.status == status))
+        row[f"n_{status.name.lower()}"] = int(counts[status])
     row["worst_position_error"] = _nanmax(position)
     row["p95_position_error"] = float(np.percentile(position[ok], 95.0)) if ok.any() else math.nan
     row["worst_orientation_error"] = _nanmax(orientation)

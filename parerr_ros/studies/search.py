@@ -199,9 +199,11 @@ def optimize(spec, evaluate: Evaluate) -> dict:
 
 
 def run_search(spec, evaluate: Evaluate) -> dict:
-    """Run the spec's strategy (after the base design when ``include_base``); info dict."""
+    """Run the spec's strategy, the base design included when ``include_base`` (scored first,
+    or with the optimizer's first generation, which it seeds); info dict."""
     info: dict = {"strategy": spec.search.strategy}
-    if spec.search.include_base:
+    optimizing = spec.search.strategy not in ("grid", "sobol", "lhs")
+    if spec.search.include_base and not optimizing:
         evaluate([base_values(spec)], 1)
     if spec.search.strategy == "grid":
         evaluate(grid_value_sets(spec), None)
@@ -209,4 +211,9 @@ def run_search(spec, evaluate: Evaluate) -> dict:
         evaluate(qmc_value_sets(spec), None)
     else:
         info["optimizer"] = optimize(spec, evaluate)
+        if spec.search.include_base:
+            # The base seeds the first generation and is scored with it; this finds its row
+            # (scored alone only when it lies outside the bounds). Scored before the search,
+            # it was a round trip of its own while the workers loaded their kernels.
+            evaluate([base_values(spec)], 1)
     return info

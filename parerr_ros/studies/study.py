@@ -38,7 +38,7 @@ def run_study(
     """
     out = Path(out)
     started = time.perf_counter()
-    import_in_background()  # the picture's imports overlap the search
+    import_in_background()  # the search's and the picture's imports overlap the run
     study_hash = spec.study_hash()
     table = ResultsTable(
         out, spec.labels, len(spec.orientations), study_hash, certified=spec.certified
