@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import sys
 import tempfile
 import time
@@ -45,6 +46,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # the checkout's parerr_ros, installed or not
 
 import reference_kernel  # noqa: E402
+import scaling  # noqa: E402
 from baseline import fsolve_max_errors, numpy_max_errors  # noqa: E402
 from figures import (  # noqa: E402
     agreement,
@@ -79,6 +81,8 @@ EDGE_POINTS = 21
 KERNEL_RATIO_TARGET = 3.0  # compiled corners vs the frozen previous kernel
 FALLBACK_RATIO_TARGET = 1.0  # numpy fallback vs the plain numpy baseline
 EDGE_RATIO_TARGET = 10.0
+THREAD_SCALING_TARGET = 1.8  # 2 threads / 1 thread, corner kernel
+THREAD_SHORTFALL = 0.05  # or at most this far below 2 separate processes at the same rounds
 LATENCY_TARGET_US = 50.0
 RELATIVE_TOLERANCE = 1e-9
 
@@ -217,12 +221,15 @@ def bench_corners(name: str, design, runs: int, quick: bool, executor) -> tuple[
             f"{KERNEL_RATIO_TARGET:g}x); same statuses {same}, maxima within {diff:.1e}",
             float(np.median(ratios)) >= KERNEL_RATIO_TARGET and same and diff <= RELATIVE_TOLERANCE,
         )
-        kernel_bounds(name, design, poses, median["kernel"], threads)
+        kernel_bounds(name, design, poses, median["kernel"], threads, 3 if quick else 8)
     return median["fsolve"], corner_map
 
 
-def kernel_bounds(name: str, design, poses: np.ndarray, rate: float, threads: int) -> None:
-    """What bounds the compiled corner kernel: Newton steps, thread scaling, memory traffic."""
+def kernel_bounds(
+    name: str, design, poses: np.ndarray, rate: float, threads: int, rounds: int
+) -> None:
+    """What bounds the compiled corner kernel: Newton steps, thread scaling (against the
+    machine's own, :mod:`scaling`), memory traffic."""
     backend = select_backend("corners", "compiled")
     backend.NEWTON_STATS[:] = 0
     os.environ["PARERR_THREADS"] = "1"
@@ -247,9 +254,25 @@ def kernel_bounds(name: str, design, poses: np.ndarray, rate: float, threads: in
         f"singularity checks), 8 solves per pose; the per-pose stages around them in scalar "
         f"code (inverse kinematics, with libm's atan2 for revolute actuators, nominal "
         f"Jacobian and measures, reductions over the corners); {per_pose_ns:.0f} ns per pose "
-        f"on 1 thread; {threads} threads give {rate * one / len(poses):.2f}x of 1 thread "
-        f"(machine shared, {cores} cores); memory traffic {traffic:.0f} MB/s, far below the "
-        f"memory bandwidth",
+        f"on 1 thread; memory traffic {traffic:.0f} MB/s, far below the memory bandwidth",
+    )
+    if cores < 2:
+        return
+    paired = scaling.paired_rounds(name, design, poses, rounds)
+    if not paired["threads"]:
+        report("scaling", f"{name}: no round ran its two helper processes at once")
+        return
+    threads_gain = statistics.median(paired["threads"])
+    machine_gain = statistics.median(paired["processes"])
+    report(
+        "scaling",
+        f"{name}: corner kernel on {len(poses):,} poses, {len(paired['threads'])} paired rounds: "
+        f"2 threads give {scaling.summary(paired['threads'])} of 1 thread; 2 independent "
+        f"1-thread processes at the same rounds give {scaling.summary(paired['processes'])} "
+        f"(the machine's own scaling; target: 2 threads >= {THREAD_SCALING_TARGET:g}x, or "
+        f"within {THREAD_SHORTFALL:.0%} of the processes' where the machine gives less)",
+        threads_gain >= THREAD_SCALING_TARGET
+        or threads_gain >= (1.0 - THREAD_SHORTFALL) * machine_gain,
     )
 
 
