@@ -17,13 +17,14 @@ Section 3 runs first (its table provides the designs of 1 and 2).
 2. Designs/s on --designs designs drawn from the study's own table (what the optimizer really
    scores, seed 0): in this process (score_batch, one thread) and through
    StudyRunner.evaluate (tasks of several designs spread over the workers, rows streamed to
-   Parquet) on a running LocalCluster of 1 and 2 single-threaded worker processes. Every
+   the table) on a running LocalCluster of 1 and 2 single-threaded worker processes. Every
    figure --repeats times: median (min, max).
 3. ``parerr study config/studies/paper_3prr.yaml`` as a process (default LocalCluster, cluster
-   start and outputs included), interleaved with ``parerr map --robot paper-3prr --method
-   corners --step 0.0005`` processes. Targets: <= 30 s wall, >= 128 designs/s, <= 40x the map
-   process (median of the per-run ratios); the table's error columns equal to ``auto`` on
-   every node, bit for bit, on --check designs (and every column within 1e-12 relative).
+   start and outputs included), each after 3 ``parerr map --robot paper-3prr --method
+   corners --step 0.0005`` processes (their median is the run's unit). Targets: <= 30 s
+   wall, >= 128 designs/s, <= 40x the map process (median of the per-run ratios); the
+   table's error columns equal to ``auto`` on every node, bit for bit, on --check designs
+   (and every column within 1e-12 relative).
 
 Exit status 1 when a target is missed or a check fails. ``--quick`` (``make bench-quick``):
 fewer designs and repeats, one study run.
@@ -63,6 +64,7 @@ SPEC = HERE.parent / "config" / "studies" / "paper_3prr.yaml"
 STUDY_WALL_TARGET = 30.0  # [s]
 STUDY_RATE_TARGET = 128.0  # designs/s
 STUDY_MAP_RATIO_TARGET = 40.0  # study wall / one 0.5 mm corners map process
+MAPS_PER_RUN = 3  # map processes timed before each study run (their median is the unit)
 RELATIVE_TOLERANCE = 1e-12
 
 
@@ -219,18 +221,24 @@ def bench_study(runs: int, check: int, scratch: Path) -> Path:
     study_walls, map_walls, rates, loads = [], [], [], []
     out = None
     for run in range(runs):
-        map_out = scratch / f"map-{run}"
-        started = time.perf_counter()
-        subprocess.run(
-            [
-                *parerr_command(),
-                *("map", "--robot", "paper-3prr", "--phi-deg", "0", "--method", "corners"),
-                *("--step", "0.0005", "--out", str(map_out), "--json"),
-            ],
-            check=True,
-            capture_output=True,
-        )
-        map_walls.append(time.perf_counter() - started)
+        # The map process is short (0.3-0.6 s on this VM) and its wall time varies with the
+        # machine's moment: each study run is set against the median of MAPS_PER_RUN of them,
+        # made just before it.
+        walls = []
+        for index in range(MAPS_PER_RUN):
+            map_out = scratch / f"map-{run}-{index}"
+            started = time.perf_counter()
+            subprocess.run(
+                [
+                    *parerr_command(),
+                    *("map", "--robot", "paper-3prr", "--phi-deg", "0", "--method", "corners"),
+                    *("--step", "0.0005", "--out", str(map_out), "--json"),
+                ],
+                check=True,
+                capture_output=True,
+            )
+            walls.append(time.perf_counter() - started)
+        map_walls.append(statistics.median(walls))
         out = scratch / f"study-{run}"
         loads.append(os.getloadavg()[0])
         started = time.perf_counter()
@@ -260,7 +268,8 @@ def bench_study(runs: int, check: int, scratch: Path) -> Path:
     )
     report(
         "study",
-        f"one 0.5 mm corners map process of paper-3prr {spread(map_walls, '.2f', ' s')}; study / "
+        f"one 0.5 mm corners map process of paper-3prr (median of {MAPS_PER_RUN} before each "
+        f"study run) {spread(map_walls, '.2f', ' s')}; study / "
         f"map {spread(ratios, '.1f', 'x')} (target <= {STUDY_MAP_RATIO_TARGET:g}x)",
         float(np.median(ratios)) <= STUDY_MAP_RATIO_TARGET,
     )
