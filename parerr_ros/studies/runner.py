@@ -233,10 +233,10 @@ class StudyRunner:
         ]
         if self.progress:
             self.progress.add_total(len(items))
-        futures = {
-            self.client.submit(score_candidates, batch, self.settings, pure=False): batch
-            for batch in batches
-        }
+        # One map call sends every task of the call to the scheduler in one message: submitted
+        # one by one, all but the first waited for the client's 10 ms batching of messages.
+        submitted = self.client.map(score_candidates, batches, settings=self.settings, pure=False)
+        futures = dict(zip(submitted, batches, strict=True))
         try:
             for future in as_completed(list(futures)):
                 batch = futures[future]
