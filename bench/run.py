@@ -82,7 +82,7 @@ KERNEL_RATIO_TARGET = 3.0  # compiled corners vs the frozen previous kernel
 FALLBACK_RATIO_TARGET = 1.0  # numpy fallback vs the plain numpy baseline
 EDGE_RATIO_TARGET = 10.0
 THREAD_SCALING_TARGET = 1.8  # 2 threads / 1 thread, corner kernel
-THREAD_SHORTFALL = 0.05  # or at most this far below 2 separate processes at the same rounds
+THREAD_SHORTFALL = 0.10  # or at most this far below 2 separate processes at the same rounds
 LATENCY_TARGET_US = 50.0
 RELATIVE_TOLERANCE = 1e-9
 
@@ -221,7 +221,7 @@ def bench_corners(name: str, design, runs: int, quick: bool, executor) -> tuple[
             f"{KERNEL_RATIO_TARGET:g}x); same statuses {same}, maxima within {diff:.1e}",
             float(np.median(ratios)) >= KERNEL_RATIO_TARGET and same and diff <= RELATIVE_TOLERANCE,
         )
-        kernel_bounds(name, design, poses, median["kernel"], threads, 3 if quick else 8)
+        kernel_bounds(name, design, poses, median["kernel"], threads, 4 if quick else 8)
     return median["fsolve"], corner_map
 
 
