@@ -185,6 +185,72 @@ def test_outputs_best_yaml_loads_and_is_the_best_feasible(tiny_run):
     assert (out / "pareto.png").stat().st_size > 1000
 
 
+def test_a_failed_task_fails_its_designs_only(monkeypatch, tmp_path):
+    """A task that raises (a lost worker, say) gives its designs failed rows naming the error;
+    the call's other tasks are stored as usual."""
+    from distributed import Client, LocalCluster
+
+    from parerr_ros.studies import runner as runner_module
+    from parerr_ros.studies.table import ResultsTable
+
+    real = runner_module.score_candidates
+
+    def flaky(batch, settings):
+        if any(values["link"] == 0.43 for _, values in batch.items):
+            raise RuntimeError("worker lost")
+        return real(batch, settings)
+
+    monkeypatch.setattr(runner_module, "score_candidates", flaky)
+    spec = study_from_mapping(tiny_mapping())
+    table = ResultsTable(tmp_path, spec.labels, len(spec.orientations), spec.study_hash())
+    values = [{"base_radius": r, "link": link} for r in (0.30, 0.35) for link in (0.40, 0.43)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False) as cluster:
+        with Client(cluster) as local:
+            rows = runner_module.StudyRunner(spec, table, local).evaluate(values, batch_size=1)
+    assert len(rows) == 4
+    for row in rows:
+        if row["link"] == 0.43:
+            assert row["status"] == "failed" and not row["feasible"], row
+            assert row["reason"] == "task failed: RuntimeError: worker lost"
+        else:
+            assert row["status"] == "ok", row
+    assert len(table) == 4 and len(list((tmp_path / "results.parts").glob("*.arrows"))) == 1
+
+
+def test_a_killed_writers_torn_stream_keeps_every_complete_batch(tmp_path):
+    """The table's stream cut at every byte of its last batch (a run killed while writing):
+    reading keeps every complete batch and drops the torn one; a resumed table writes a stream
+    of its own beside it, and consolidating gives every row once."""
+    from parerr_ros.studies.table import ResultsTable
+
+    labels = ["a"]
+    rows = [
+        {"design_id": f"d{i:02d}", "status": "ok", "a": 0.1 * i, "worst_position_error": 1e-5 * i}
+        for i in range(12)
+    ]
+    table = ResultsTable(tmp_path, labels, 1, "hash")
+    for start in range(0, 12, 4):
+        table.append(rows[start : start + 4])
+    (stream,) = (tmp_path / "results.parts").glob("part-*.arrows")
+    whole = stream.read_bytes()
+    table.append(rows[:1])  # the same design again: one row per design id
+    with_last = stream.read_bytes()
+    assert len(read_rows(stream)) == 13
+    for cut in range(len(whole), len(with_last)):
+        stream.write_bytes(with_last[:cut])
+        assert [row["design_id"] for row in read_rows(stream)] == [r["design_id"] for r in rows]
+    stream.write_bytes(with_last[: len(whole) - 1])  # the third batch torn
+    assert len(read_rows(stream)) == 8
+    resumed = ResultsTable(tmp_path, labels, 1, "hash")
+    assert sorted(resumed.rows) == [r["design_id"] for r in rows[:8]]
+    resumed.append(rows[8:])
+    assert len(list((tmp_path / "results.parts").glob("part-*.arrows"))) == 2
+    merged = pq.read_table(resumed.consolidate()).to_pylist()
+    assert [row["design_id"] for row in merged] == [r["design_id"] for r in rows]
+    assert [row["a"] for row in merged] == [r["a"] for r in rows]
+    assert not list((tmp_path / "results.parts").iterdir())
+
+
 def test_interrupted_run_resumes_to_the_same_table(client, tiny_run, tmp_path):
     spec = study_from_mapping(tiny_mapping())
     calls = []

@@ -233,16 +233,20 @@ class StudyRunner:
         ]
         if self.progress:
             self.progress.add_total(len(items))
-        # One map call sends every task of the call to the scheduler in one message: submitted
-        # one by one, all but the first waited for the client's 10 ms batching of messages.
         submitted = self.client.map(score_candidates, batches, settings=self.settings, pure=False)
         futures = dict(zip(submitted, batches, strict=True))
         try:
-            for future in as_completed(list(futures)):
+            # Results come with the futures, gathered by as_completed's own coroutine: this
+            # thread then only waits on a condition, where Ctrl-C lands cleanly. A per-future
+            # result() waits in distributed's sync(), whose cancel callback can run before its
+            # future exists and logs a NameError traceback when Ctrl-C comes at that moment.
+            completed = as_completed(list(futures), with_results=True, raise_errors=False)
+            for future, result in completed:
                 batch = futures[future]
-                try:
-                    rows = future.result()
-                except Exception as error:  # noqa: BLE001 - a lost task fails its designs only
+                if future.status == "finished":
+                    rows = result
+                else:  # a lost task fails its designs only
+                    error = result[1] if isinstance(result, tuple) else result
                     reason = f"task failed: {type(error).__name__}: {error}"
                     rows = [
                         {"design_id": i, **v, "status": "failed", "reason": reason}
