@@ -6,8 +6,8 @@ batch of designs (:func:`.tasks.score_candidates`); rows are stored as each task
 
 A call may ask for its designs to be spread over the cluster (``batch_size`` =
 :data:`SPREAD`, what the optimizer does with each generation): then each worker thread gets
-about :data:`TASKS_PER_THREAD` tasks of several designs, so a generation costs a handful of
-task round trips and Parquet parts instead of one per design, and a slow design (one with many
+:data:`TASKS_PER_THREAD` tasks of several designs, so a generation costs a handful of task
+round trips and record batches instead of one per design, and a slow design (one with many
 nodes out of reach) still leaves the other threads work to take.
 """
 
@@ -28,7 +28,8 @@ from .tasks import CandidateBatch, score_candidates, warm_up
 
 #: ``batch_size`` that spreads a call's designs over the cluster's worker threads.
 SPREAD = 0
-#: Tasks per worker thread when a call is spread (load balance against round trips).
+#: Tasks per worker thread when a call is spread (load balance against round trips and the
+#: scheduler's CPU in this process: 5 cost 1-3 s more of it over the shipped study).
 TASKS_PER_THREAD = 2
 #: Dask settings of the default LocalCluster (its workers inherit them): no statistical
 #: profiler in the workers, and the periodic housekeeping (event-loop watchdog, system

@@ -7,9 +7,9 @@ it. :meth:`ResultsTable.consolidate` merges everything into ``DIR/results.parque
 reads both (and the Parquet parts of earlier versions), then starts a stream of its own, so
 every finished design survives Ctrl-C, a crash or a kill.
 
-A stream rather than a Parquet file per batch: appending a batch costs about 0.05 ms against
-1.9 ms for a Parquet part (footer, writer set-up, rename), in the process that also runs the
-optimizer and, on a LocalCluster, the scheduler.
+A stream rather than a Parquet file per batch: appending a task's rows (6, conversion
+included) took 0.2 ms against 1.9 ms for a Parquet part (footer, writer set-up, rename), in the
+process that also runs the optimizer and, on a LocalCluster, the scheduler.
 """
 
 from __future__ import annotations
