@@ -73,9 +73,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     """Run the ``study`` command; returns the exit status."""
     from ..studies import StudyError, load_study
-    from ..studies.pareto import import_in_background
     from ..studies.runner import Progress, dask_client
-    from ..studies.study import run_study
+    from ..studies.study import import_in_background, run_study
     from ..studies.table import TableMismatchError
 
     try:

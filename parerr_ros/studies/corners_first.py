@@ -92,16 +92,15 @@ def decisive_nodes(values: NodeValues, blocks: list[slice]) -> np.ndarray:
     ok = np.flatnonzero(values.status == Status.OK)
     with np.errstate(invalid="ignore"):
         if ok.size:
+            blocks_with_ok = [b for b in blocks if np.any(values.status[b] == Status.OK)]
             for array in (values.position, values.orientation):
                 low = array * (1.0 - CORNER_AGREEMENT)
                 high = array * (1.0 + EDGE_EXCESS)
                 # A node can hold a maximum when its highest value reaches the largest lowest
                 # value of the nodes it is compared with.
                 decisive |= high >= np.fmax.reduce(low[ok])
-                for block in blocks:
-                    inside = low[block]
-                    if np.any(values.status[block] == Status.OK):
-                        decisive[block] |= high[block] >= np.fmax.reduce(inside)
+                for block in blocks_with_ok:
+                    decisive[block] |= high[block] >= np.fmax.reduce(low[block])
             decisive[_percentile_band(values.position, ok, percentile_ranks(ok.size))] = True
         # The smallest Type 2 measure, over every node that has one (OK or not).
         measure = np.abs(values.min_type2_measure)

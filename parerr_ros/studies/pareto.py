@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib
 import math
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -46,35 +44,6 @@ def front_rows(rows: list[dict]) -> list[dict]:
 #: Ratio of the largest to the smallest value of an objective beyond which its axis is
 #: logarithmic: a few far-off designs would otherwise squash the front into a corner.
 LOG_SPAN = 10.0
-
-
-#: Modules a study run imports after its search has started: scipy's optimizer and
-#: quasi-random engines (first needed by the search), then matplotlib's figure and PNG
-#: writer (at the end). About 1.6 s and 1 s of imports on this project's machine.
-RUN_IMPORTS = (
-    "scipy.optimize",
-    "scipy.stats.qmc",
-    "matplotlib.figure",
-    "matplotlib.backends.backend_agg",
-)
-_importer: threading.Thread | None = None
-
-
-def import_in_background() -> threading.Thread:
-    """Import :data:`RUN_IMPORTS` on a daemon thread, once per process, so that a study pays
-    for them while its cluster starts and its workers load their kernels, rather than with
-    idle workers (a search's first import) or at the end (the picture's). A module the run
-    reaches first is then imported by the run itself; the import lock keeps that safe."""
-    global _importer
-    if _importer is None:
-
-        def imports() -> None:
-            for name in RUN_IMPORTS:
-                importlib.import_module(name)
-
-        _importer = threading.Thread(target=imports, name="parerr-study-imports", daemon=True)
-        _importer.start()
-    return _importer
 
 
 def save_pareto_png(

@@ -202,18 +202,17 @@ def run_search(spec, evaluate: Evaluate) -> dict:
     """Run the spec's strategy, the base design included when ``include_base`` (scored first,
     or with the optimizer's first generation, which it seeds); info dict."""
     info: dict = {"strategy": spec.search.strategy}
-    optimizing = spec.search.strategy not in ("grid", "sobol", "lhs")
-    if spec.search.include_base and not optimizing:
-        evaluate([base_values(spec)], 1)
-    if spec.search.strategy == "grid":
-        evaluate(grid_value_sets(spec), None)
-    elif spec.search.strategy in ("sobol", "lhs"):
-        evaluate(qmc_value_sets(spec), None)
+    base = [base_values(spec)] if spec.search.include_base else []
+    if spec.search.strategy in ("grid", "sobol", "lhs"):
+        if base:
+            evaluate(base, 1)
+        sets = grid_value_sets(spec) if spec.search.strategy == "grid" else qmc_value_sets(spec)
+        evaluate(sets, None)
     else:
         info["optimizer"] = optimize(spec, evaluate)
-        if spec.search.include_base:
+        if base:
             # The base seeds the first generation and is scored with it; this finds its row
             # (scored alone only when it lies outside the bounds). Scored before the search,
             # it was a round trip of its own while the workers loaded their kernels.
-            evaluate([base_values(spec)], 1)
+            evaluate(base, 1)
     return info

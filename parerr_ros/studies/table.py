@@ -95,8 +95,8 @@ class ResultsTable:
         return sorted(p for p in parts if p.suffix in (STREAM_SUFFIX, PARQUET_SUFFIX))
 
     def _load(self) -> None:
-        files = ([self.path] if self.path.is_file() else []) + self._parts()
-        for path in files:
+        parts = self._parts()
+        for path in ([self.path] if self.path.is_file() else []) + parts:
             for row in read_rows(path):
                 if row.get("study_hash") != self.study_hash:
                     raise TableMismatchError(
@@ -104,7 +104,7 @@ class ResultsTable:
                         f"this study {self.study_hash}): use another --out folder"
                     )
                 self.rows[row["design_id"]] = row
-        numbers = [int(p.stem.split("-")[1]) for p in self._parts()]
+        numbers = [int(p.stem.split("-")[1]) for p in parts]
         self._part = max(numbers, default=-1) + 1
 
     def __contains__(self, design_id: str) -> bool:
@@ -192,9 +192,7 @@ def read_rows(path: Path) -> list[dict]:
         while True:
             try:
                 batch = reader.read_next_batch()
-            except StopIteration:
-                break
-            except (pa.ArrowInvalid, OSError):
+            except (StopIteration, pa.ArrowInvalid, OSError):  # the end, or a torn batch
                 break
             rows.extend(batch.to_pylist())
     return rows
