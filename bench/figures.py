@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 
 import numpy as np
@@ -32,6 +34,21 @@ def timed(function):
     started = time.perf_counter()
     result = function()
     return time.perf_counter() - started, result
+
+
+@contextlib.contextmanager
+def kernel_threads(count: int):
+    """The compiled kernel on ``count`` threads inside the block (``PARERR_THREADS``), as it
+    was after it."""
+    previous = os.environ.get("PARERR_THREADS")
+    os.environ["PARERR_THREADS"] = str(count)
+    try:
+        yield
+    finally:
+        if previous is None:
+            del os.environ["PARERR_THREADS"]
+        else:
+            os.environ["PARERR_THREADS"] = previous
 
 
 def spread(values, spec: str = ",.0f", unit: str = "") -> str:

@@ -52,6 +52,7 @@ from figures import (  # noqa: E402
     agreement,
     best_time,
     failures,
+    kernel_threads,
     relative_difference,
     report,
     spread,
@@ -232,11 +233,8 @@ def kernel_bounds(
     machine's own, :mod:`scaling`), memory traffic."""
     backend = select_backend("corners", "compiled")
     backend.NEWTON_STATS[:] = 0
-    os.environ["PARERR_THREADS"] = "1"
-    try:
+    with kernel_threads(1):
         one = min(timed(lambda: local_max_errors(design, poses, "corners"))[0] for _ in range(2))
-    finally:
-        del os.environ["PARERR_THREADS"]
     steps = backend.NEWTON_STATS[0] / max(1, backend.NEWTON_STATS[1])
     per_pose_ns = one / len(poses) * 1e9
     cores = len(os.sched_getaffinity(0))
@@ -267,8 +265,8 @@ def kernel_bounds(
     report(
         "scaling",
         f"{name}: corner kernel on {len(poses):,} poses, {len(paired['threads'])} paired rounds: "
-        f"2 threads give {scaling.summary(paired['threads'])} of 1 thread; 2 independent "
-        f"1-thread processes at the same rounds give {scaling.summary(paired['processes'])} "
+        f"2 threads give {spread(paired['threads'], '.2f', 'x')} of 1 thread; 2 independent "
+        f"1-thread processes at the same rounds give {spread(paired['processes'], '.2f', 'x')} "
         f"(the machine's own scaling; target: 2 threads >= {THREAD_SCALING_TARGET:g}x, or "
         f"within {THREAD_SHORTFALL:.0%} of the processes' where the machine gives less)",
         threads_gain >= THREAD_SCALING_TARGET

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import statistics
 import time
 
 import numpy as np
+from figures import kernel_threads, timed
 
 _design = None
 _poses = None
@@ -43,17 +43,8 @@ def _timed_call(_: int) -> tuple[int, float, float]:
 def _in_process(design, poses: np.ndarray, threads: int) -> float:
     from parerr_ros.accuracy import local_max_errors
 
-    previous = os.environ.get("PARERR_THREADS")
-    os.environ["PARERR_THREADS"] = str(threads)
-    try:
-        started = time.monotonic()
-        local_max_errors(design, poses, "corners", backend="compiled")
-        return time.monotonic() - started
-    finally:
-        if previous is None:
-            del os.environ["PARERR_THREADS"]
-        else:
-            os.environ["PARERR_THREADS"] = previous
+    with kernel_threads(threads):
+        return timed(lambda: local_max_errors(design, poses, "corners", backend="compiled"))[0]
 
 
 def paired_rounds(design_name: str, design, poses: np.ndarray, rounds: int) -> dict[str, list]:
@@ -77,7 +68,3 @@ def paired_rounds(design_name: str, design, poses: np.ndarray, rounds: int) -> d
             threads.append(one / two)
             processes.append(2.0 * one / both)
     return {"threads": threads, "processes": processes}
-
-
-def summary(values: list[float]) -> str:
-    return f"{statistics.median(values):.2f}x (min {min(values):.2f}, max {max(values):.2f})"
